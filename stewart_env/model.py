@@ -154,13 +154,17 @@ class StewartModel:
             arr = _as_leg_array(key, getattr(self, key), 3)
             if np.any(arr <= 0):
                 raise ValueError(f"{key} must be positive definite (all principal values > 0), got {arr.tolist()}")
+            _check_triangle(key, arr)
             arr.setflags(write=False)
             set_(key, arr)
-        for key in ("platform_mass", "gravity"):
-            v = float(getattr(self, key))
-            if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{key} must be a positive finite number, got {getattr(self, key)!r}")
-            set_(key, v)
+        pm = float(self.platform_mass)
+        if not math.isfinite(pm) or pm <= 0:
+            raise ValueError(f"platform_mass must be a positive finite number, got {self.platform_mass!r}")
+        set_("platform_mass", pm)
+        grav = float(self.gravity)
+        if not math.isfinite(grav) or grav < 0:
+            raise ValueError(f"gravity must be a finite magnitude >= 0 (m/s^2, along -Z), got {self.gravity!r}")
+        set_("gravity", grav)
         pay = float(self.payload)
         if not math.isfinite(pay) or pay < 0:
             raise ValueError(f"payload must be a finite mass >= 0 kg, got {self.payload!r}")
@@ -178,6 +182,7 @@ class StewartModel:
                 raise ValueError(f"platform_inertia must be a finite symmetric matrix, got {Ip.tolist()}")
             if np.linalg.eigvalsh(Ip).min() <= 0:
                 raise ValueError(f"platform_inertia must be positive definite, got {Ip.tolist()}")
+            _check_triangle("platform_inertia", np.linalg.eigvalsh(Ip)[None, :])
         Ip = Ip.copy()
         Ip.setflags(write=False)
         set_("platform_inertia", Ip)
@@ -378,6 +383,14 @@ class StewartModel:
         """True where every leg length lies within the stroke."""
         L = self.inverse_kinematics(q)
         return np.all((L >= self.stroke[0]) & (L <= self.stroke[1]), axis=-1)
+
+
+def _check_triangle(name: str, principal: np.ndarray) -> None:
+    """Principal inertias of a real body satisfy A + B >= C for every ordering."""
+    for row in np.atleast_2d(principal):
+        a, b, c = np.sort(row)
+        if a + b < c * (1 - 1e-12):
+            raise ValueError(f"{name}: principal inertias {row.tolist()} violate the triangle inequality A + B >= C")
 
 
 def _batch_arg(name: str, value: Any, like_shape: tuple[int, ...] | None = None) -> tuple[np.ndarray, tuple[int, ...]]:
