@@ -24,3 +24,9 @@ __all__ = [
     "circle_joints",
     "__version__",
 ]
+
+from . import missions  # noqa: E402
+from .cost import PAPER_WEIGHTS, CostWeights, cost_terms, step_cost  # noqa: E402
+from .simulator import DEFAULT_DT, Trajectory, simulate, simulate_batch  # noqa: E402
+
+__all__ += ["missions", "PAPER_WEIGHTS", "CostWeights", "cost_terms", "step_cost", "DEFAULT_DT", "Trajectory", "simulate", "simulate_batch"]
