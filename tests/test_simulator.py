@@ -1,0 +1,157 @@
+"""Closed-loop simulator: exactness of the fast kernel, batch = single, accuracy, failures, errors."""
+
+import numpy as np
+import pytest
+from conftest import random_poses
+
+from stewart_env import missions, simulate, simulate_batch, step_cost
+from stewart_env._fast import closed_loop_rhs
+from stewart_env.cost import failure_cost
+
+PAPER_KP = np.array([9.623, 8.055, 7.939, 6.487, 7.755, 3.323]) * 1e5
+PAPER_KD = np.array([1.745, 2.461, 5.006, 3.452, 3.264, 1.203]) * 1e4
+
+
+def test_fast_kernel_equals_model_forward_dynamics(table1, rng):
+    B, P, legp, mp, Ip, g = table1._dyn()
+    M, h, w = np.empty((6, 6)), np.empty(6), np.empty((2, 3, 3))
+    xd, L, dL, F = np.empty(12), np.empty(6), np.empty(6), np.empty(6)
+    kp, kd = rng.uniform(1e4, 1e6, 6), rng.uniform(1e3, 1e5, 6)
+    for q in random_poses(table1, rng, 30):
+        qd = rng.normal(0, 0.5, 6)
+        Lr, dLr, Fff = table1.home_leg_lengths + rng.normal(0, 0.02, 6), rng.normal(0, 0.1, 6), rng.normal(0, 300, 6)
+        st = closed_loop_rhs(np.concatenate([q, qd]), Lr, dLr, Fff, kp, kd, F, False, B, P, legp, mp, Ip, g, M, h, w, xd, L, dL, F)
+        assert st == 0
+        F_ref = kp * (Lr - table1.inverse_kinematics(q)) + kd * (dLr - table1.leg_velocities(q, qd)) + Fff
+        np.testing.assert_allclose(F, F_ref, rtol=1e-12)
+        qdd = table1.forward_dynamics(q, qd, F_ref)
+        assert np.abs(xd[6:] - qdd).max() <= 1e-12 * np.abs(qdd).max()
+        np.testing.assert_array_equal(xd[:6], qd)
+
+
+def test_batch_equals_single_calls_exactly(table1, rng):
+    mis = missions.leg_step(table1, 0.05)
+    kp, kd = 10 ** rng.uniform(4, 6, (5, 6)), 10 ** rng.uniform(3, 5, (5, 6))
+    batch = simulate_batch(table1, kp, kd, mis, t_end=0.3, record=True, sample_dt=0.01)
+    for n in range(5):
+        one = simulate(table1, kp[n], kd[n], mis, t_end=0.3, sample_dt=0.01)
+        np.testing.assert_array_equal(batch[n].q, one.q)
+        np.testing.assert_array_equal(batch[n].F, one.F)
+        assert batch[n].metrics == pytest.approx(one.metrics, nan_ok=True, rel=0, abs=0)
+
+
+def test_same_inputs_same_numbers(table1):
+    mis = missions.circle(period=1.0)
+    a = simulate(table1, PAPER_KP, PAPER_KD, mis, t_end=1.0)
+    b = simulate(table1, PAPER_KP, PAPER_KD, mis, t_end=1.0)
+    np.testing.assert_array_equal(a.q, b.q)
+
+
+@pytest.mark.parametrize("name", ["step", "circle"])
+def test_default_step_accuracy_at_upper_gain_bounds(table1, name):
+    """Leg lengths and platform position within 1e-7 m of a run at dt/8 (issue requirement)."""
+    mis, T = (missions.leg_step(table1, 0.1), 0.4) if name == "step" else (missions.circle(period=2.0), 2.0)
+    coarse = simulate(table1, 1e6, 1e5, mis, t_end=T, sample_dt=0.01)
+    fine = simulate(table1, 1e6, 1e5, mis, t_end=T, dt=coarse.t[1] / 80, sample_dt=0.01)
+    assert np.abs(coarse.L - fine.L).max() <= 1e-7
+    assert np.abs(coarse.q[:, :3] - fine.q[:, :3]).max() <= 1e-7
+
+
+def test_convergence_order_is_four(table1):
+    mis = missions.circle(period=1.0)
+    ref = simulate(table1, 5e5, 2e4, mis, t_end=1.0, dt=1.25e-4, sample_dt=4e-3)
+    errs = []
+    for dt in (4e-3, 2e-3):
+        tr = simulate(table1, 5e5, 2e4, mis, t_end=1.0, dt=dt, sample_dt=4e-3)
+        errs.append(np.abs(tr.q[:, :3] - ref.q[:, :3]).max())
+    order = np.log2(errs[0] / errs[1])
+    assert 3.5 < order < 4.6, order
+
+
+def test_hold_settles_to_static_solution(table1):
+    """PD hold at home: the platform sags to J^T Kp (L0 - L(q)) = gravity load, within 1e-9 m."""
+    kp, kd = 1e6, 5e4
+    L0 = table1.home_leg_lengths
+
+    def residual(q):
+        return table1.static_forces(q) - kp * (L0 - table1.inverse_kinematics(q))
+
+    q_star = table1.home.copy()
+    for _ in range(8):  # Newton with a central-difference Jacobian of the residual
+        Jr = np.stack([(residual(q_star + 1e-7 * e) - residual(q_star - 1e-7 * e)) / 2e-7 for e in np.eye(6)], 1)
+        q_star = q_star - np.linalg.solve(Jr, residual(q_star))
+    assert np.abs(residual(q_star)).max() < 1e-6  # N
+    tr = simulate(table1, kp, kd, missions.hold(), t_end=2.5, sample_dt=0.5)
+    assert tr.failure is None
+    assert np.abs(tr.q[-1] - q_star).max() <= 1e-9
+    sag = table1.home[2] - q_star[2]
+    assert 5e-4 < sag < 2e-3  # about (leg load)/Kp through the Jacobian (~0.88 kN / 1e6 / 0.78)
+
+
+def test_failure_ends_cleanly_with_finite_penalty(table1):
+    mis = missions.leg_step(table1, 0.1)
+    tr = simulate(table1, 0.0, 0.0, mis, t_end=1.0)
+    assert tr.failure is not None and tr.failure.startswith("stroke")
+    assert np.all(np.isfinite(tr.q)) and tr.t[-1] < 1.0
+    c_fail = step_cost(tr, table1)
+    ok = simulate(table1, 1e6, 1e3, mis, t_end=1.0)  # lightly damped but valid
+    assert ok.failure is None
+    unsettled = simulate(table1, 1e6, 1e3, mis, t_end=0.3)
+    assert unsettled.failure is None and not unsettled.metrics["settled"]
+    assert step_cost(unsettled, table1) > 0.95 * unsettled.metrics["iae_total"] + 2 * 1.44 * 0.3 - 1e-12
+    assert np.isfinite(c_fail) and c_fail > step_cost(ok, table1)
+    assert c_fail >= failure_cost(1.0, 1.0, 0.95, 0.1)
+
+
+def test_paper_gains_step_metrics(table1):
+    tr = simulate(table1, PAPER_KP, PAPER_KD, missions.leg_step(table1, 0.1), t_end=1.0)
+    m = tr.metrics
+    assert tr.failure is None and m["settled"]
+    assert 0.1 < m["settling_time"] < 0.5
+    # without gravity compensation the legs sag: steady-state error ~ load / Kp ~ mm
+    assert 5e-4 < m["steady_state_error"] < 5e-3
+    gc = simulate(table1, PAPER_KP, PAPER_KD, missions.leg_step(table1, 0.1), t_end=1.0, gravity_compensation=True)
+    assert gc.metrics["steady_state_error"] < 1e-6
+    assert step_cost(tr, table1) == pytest.approx(0.95 * m["iae"] + 1.44 * m["settling_time"])
+
+
+def test_zero_order_hold_is_close_to_continuous(table1):
+    mis = missions.circle(period=1.0)
+    cont = simulate(table1, PAPER_KP, PAPER_KD, mis, t_end=1.0, sample_dt=0.01)
+    zoh = simulate(table1, PAPER_KP, PAPER_KD, mis, t_end=1.0, sample_dt=0.01, control_period=0.002)
+    d = np.abs(cont.q[:, :3] - zoh.q[:, :3]).max()
+    assert 0 < d < 1e-4
+
+
+def test_missions_give_analytic_rates(table1):
+    for mis in (missions.circle(), missions.step([0.02, 0, 1.0, 0.0, 0.05, 0]), missions.sampled(np.linspace(0, 1, 11), np.tile(table1.home, (11, 1)) + np.linspace(0, 0.01, 11)[:, None] * [1, 0, 1, 0, 0, 0])):
+        t = np.linspace(0.1, 0.9, 9)
+        L, dL, _ = mis.reference(table1, t)
+        h = 1e-6
+        Lp, _, _ = mis.reference(table1, t + h)
+        Lm, _, _ = mis.reference(table1, t - h)
+        np.testing.assert_allclose(dL, (Lp - Lm) / (2 * h), atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(kp=np.nan), "kp"),
+        (dict(kd=-1.0), "kd"),
+        (dict(kp=np.ones(5)), "kp"),
+        (dict(dt=0.0), "dt"),
+        (dict(t_end=-1.0), "t_end"),
+        (dict(sample_dt=0.0015), "sample_dt"),
+        (dict(control_period=0.0005), "control_period"),
+    ],
+)
+def test_bad_arguments_are_named(table1, kwargs, match):
+    args = dict(kp=1e5, kd=1e4, t_end=0.1)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        simulate(table1, args.pop("kp"), args.pop("kd"), missions.hold(), **args)
+
+
+def test_leg_step_rejects_out_of_stroke(table1):
+    with pytest.raises(ValueError, match="stroke"):
+        missions.leg_step(table1, 1.0)
