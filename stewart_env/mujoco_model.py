@@ -45,6 +45,7 @@ def mjcf(
     integrator: str = "RK4",
     impedance: float = 0.9999,
     visual: bool = True,
+    pd_gains: tuple | None = None,
 ) -> str:
     """MJCF text of ``model`` at its home pose (qpos = 0 of every leg joint is the home pose)."""
     q0 = model.home
@@ -102,7 +103,14 @@ def mjcf(
     parts.append("  </equality>")
     parts.append("  <actuator>")
     for i in range(6):
-        parts.append(f'    <motor name="F{i}" joint="slide{i}" gear="1"/>')
+        if pd_gains is None:  # force actuators: ctrl = F_i (N)
+            parts.append(f'    <motor name="F{i}" joint="slide{i}" gear="1"/>')
+        else:  # the PD law of eq. 15 for a constant reference: ctrl = L_ref_i - L_home_i
+            kp, kd = (float(np.broadcast_to(v, 6)[i]) for v in pd_gains)
+            parts.append(
+                f'    <general name="PD{i}" joint="slide{i}" gaintype="fixed" gainprm="{kp:.17g}" '
+                f'biastype="affine" biasprm="0 {-kp:.17g} {-kd:.17g}"/>'
+            )
     parts.append("  </actuator>")
     parts.append("</mujoco>")
     return "\n".join(p for p in parts if p)
