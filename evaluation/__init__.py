@@ -1,0 +1,1 @@
+"""Evaluation harness and leaderboard: see the open harness issue."""
