@@ -17,6 +17,7 @@ import math
 import mujoco
 import numpy as np
 
+from .kinematics import _euler_rate_bias, euler_rate_matrix, rotation
 from .model import StewartModel
 
 __all__ = ["mjcf", "MujocoStewart", "euler_from_matrix"]
@@ -50,8 +51,6 @@ def mjcf(
     """MJCF text of ``model`` at its home pose (qpos = 0 of every leg joint is the home pose)."""
     q0 = model.home
     B, P = model.base_joints, model.platform_joints
-    from .kinematics import rotation
-
     R0 = rotation(q0[3], q0[4], q0[5])
     l0 = q0[:3] + P @ R0.T - B
     L0 = np.linalg.norm(l0, axis=1)
@@ -144,8 +143,6 @@ class MujocoStewart:
 
     def state_from_pose(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo ``(qpos, qvel)`` that place the mechanism at pose ``q`` with rate ``qd``."""
-        from .kinematics import euler_rate_matrix, rotation
-
         m = self.model
         R = rotation(q[3], q[4], q[5])
         w = euler_rate_matrix(q[3], q[4], q[5]) @ qd[3:]
@@ -165,8 +162,6 @@ class MujocoStewart:
 
     def pose_from_state(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Platform pose ``q`` and rate ``qd`` from MuJoCo's state."""
-        from .kinematics import euler_rate_matrix
-
         R = np.empty(9)
         mujoco.mju_quat2Mat(R, qpos[3:7] / np.linalg.norm(qpos[3:7]))
         R = R.reshape(3, 3)
@@ -177,8 +172,6 @@ class MujocoStewart:
 
     def accelerations(self, q: np.ndarray, qd: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Pose accelerations ``qdd`` that MuJoCo computes for state ``(q, qd)`` and forces ``F``."""
-        from .kinematics import _euler_rate_bias, euler_rate_matrix, rotation
-
         d = self.data
         d.qpos[:], d.qvel[:] = self.state_from_pose(np.asarray(q, float), np.asarray(qd, float))
         d.ctrl[:] = F
