@@ -46,18 +46,41 @@ def _ref_index(const: bool, j: int) -> int:
     return 0 if const else j
 
 
-@njit(cache=True)
-def _rollout(
-    x0, refL, refdL, refF, refpose, const, kp, kd, dt, n_steps, sample_every, hold_every, n_fine, n_sub,
-    B, P, legp, mp, Ip, g, lo, hi, A, dnorm, band, record,
-    rec_x, rec_L, rec_dL, rec_F, rec_Lr, rec_dLr, rec_pose, metrics,
-):  # fmt: skip
-    """One closed-loop RK4 rollout; writes the recorded samples and the metrics vector.
+# indices of the running-metrics vector ``acc`` that carries a rollout between intervals
+_A_T, _A_IAE, _A_SPREV, _A_MK, _A_OVER, _A_T10, _A_T90, _A_PEAK = 0, 1, 2, 3, 4, 5, 6, 7
+_A_TMAX, _A_TSUM, _A_OMAX, _A_NEV, _A_NREC, _A_FLEG, _A_FVAL, _A_STATUS, _A_HPREV = 8, 9, 10, 11, 12, 13, 14, 15, 16
+_N_ACC = 17
 
-    The first ``n_fine`` steps are split into ``n_sub`` sub-steps (constant references only):
-    the fast transient after a step discontinuity is then resolved, and the rest runs at ``dt``.
+
+@njit(cache=True)
+def new_accumulator() -> np.ndarray:
+    """The running metrics of a rollout that has not started."""
+    acc = np.zeros(_N_ACC)
+    acc[_A_T10] = acc[_A_T90] = -1.0
+    acc[_A_FLEG] = -1.0
+    return acc
+
+
+@njit(cache=True)
+def _advance(
+    x, acc, Fhold, Lh, Ch, k_start, k_stop, continuation,
+    refL, refdL, refF, refpose, const, kp, kd, dt, sample_every, hold_every, n_fine, n_sub,
+    B, P, legp, mp, Ip, g, lo, hi, A, dnorm, record,
+    rec_x, rec_L, rec_dL, rec_F, rec_Lr, rec_dLr, rec_pose, L, dL, F,
+):  # fmt: skip
+    """Advance a closed-loop RK4 rollout from coarse step ``k_start`` to ``k_stop``, in place.
+
+    ``x`` (state), ``acc`` (running metrics, indices ``_A_*``), ``Fhold`` and ``Lh`` / ``Ch``
+    (leg lengths and cumulative normalised IAE per step) carry the rollout between calls, so a
+    rollout split into intervals gives exactly the numbers of a single call; with
+    ``continuation`` the state at ``k_start`` was already scored by the previous call. On return
+    ``L``, ``dL``, ``F`` hold the legs and forces of the last evaluated state. The first
+    ``n_fine`` steps are split into ``n_sub`` sub-steps (constant references only): the fast
+    transient after a step discontinuity is resolved, and the rest runs at ``dt``.
     """
-    x = x0.copy()
+    status = int(acc[_A_STATUS])
+    if status != STATUS_OK:
+        return
     xs = np.empty(12)
     k1 = np.empty(12)
     k2 = np.empty(12)
@@ -66,41 +89,34 @@ def _rollout(
     M = np.empty((6, 6))
     h = np.empty(6)
     work = np.empty((2, 3, 3))
-    L = np.empty(6)
-    dL = np.empty(6)
-    F = np.empty(6)
-    Fhold = np.zeros(6)
     Lx = np.empty(6)
     dLx = np.empty(6)
-    status = STATUS_OK
-    t = 0.0
-    t_last = 0.0
-    iae = 0.0
-    iae_ts = 0.0
-    ts = -1.0
-    S_prev = 0.0
-    mk = 0.0
-    overshoot = 0.0
-    t10 = -1.0
-    t90 = -1.0
-    peak = 0.0
-    tmax = 0.0
-    tsum = 0.0
-    omax = 0.0
-    nev = 0
-    fail_leg = -1
-    fail_val = 0.0
+    Fx = np.empty(6)
+    t_last = acc[_A_T]
+    iae = acc[_A_IAE]
+    S_prev = acc[_A_SPREV]
+    mk = acc[_A_MK]
+    overshoot = acc[_A_OVER]
+    t10 = acc[_A_T10]
+    t90 = acc[_A_T90]
+    peak = acc[_A_PEAK]
+    tmax = acc[_A_TMAX]
+    tsum = acc[_A_TSUM]
+    omax = acc[_A_OMAX]
+    nev = int(acc[_A_NEV])
+    n_rec = int(acc[_A_NREC])
+    fail_leg = int(acc[_A_FLEG])
+    fail_val = acc[_A_FVAL]
+    hprev = acc[_A_HPREV]
     use_hold = hold_every > 0
-    k = 0
-    n_rec = 0
+    k = k_start
+    t = k * dt
     sub = 0
-    n_inner = n_sub if n_fine > 0 else 1
+    n_inner = n_sub if k < n_fine else 1
     hstep = dt / n_inner
-    hprev = hstep
-    Lh = np.empty((n_steps + 1, 6))  # leg lengths at every step, for the settling time
-    Ch = np.empty(n_steps + 1)  # cumulative normalised IAE at every step
+    skip = continuation
     while True:
-        # ---- evaluate the state at time t (index k coarse steps, sub sub-steps)
+        # ---- evaluate the state at time t (k coarse steps plus sub sub-steps)
         j0 = _ref_index(const, 2 * k)
         at_coarse = sub == 0
         if use_hold and at_coarse and k % hold_every == 0:
@@ -120,73 +136,76 @@ def _rollout(
                 break
         if status != STATUS_OK:
             break
-        t_last = t
-        S = 0.0
-        mk = 0.0
-        ymin = 1e300
-        for i in range(6):
-            e = (refL[j0, i] - L[i]) / A
-            ae = abs(e)
-            S += ae
-            if ae > mk:
-                mk = ae
-            if dnorm[i] != 0.0:
-                y = 1.0 - e / dnorm[i]
-                if y - 1.0 > overshoot:
-                    overshoot = y - 1.0
-                if y < ymin:
-                    ymin = y
-            if abs(F[i]) > peak:
-                peak = abs(F[i])
-        if nev > 0:
-            iae += 0.5 * hprev * (S + S_prev)
-        if t10 < 0.0 and ymin >= 0.1:
-            t10 = t
-        if t90 < 0.0 and ymin >= 0.9:
-            t90 = t
-        pe = 0.0
-        for c in range(3):
-            pe += (refpose[j0, c] - x[c]) ** 2
-        oe = max(abs(refpose[j0, 3] - x[3]), abs(refpose[j0, 4] - x[4]), abs(refpose[j0, 5] - x[5]))
-        if pe > tmax * tmax:
-            tmax = math.sqrt(pe)
-        omax = max(omax, oe)
-        nev += 1
-        S_prev = S
-        if at_coarse:
-            tsum += pe
-            n_rec += 1
+        if skip:  # scored at the end of the previous interval
+            skip = False
+        else:
+            t_last = t
+            S = 0.0
+            mk = 0.0
+            ymin = 1e300
             for i in range(6):
-                Lh[k, i] = L[i]
-            Ch[k] = iae
-            if record and k % sample_every == 0:
-                n = k // sample_every
-                for c in range(12):
-                    rec_x[n, c] = x[c]
+                e = (refL[j0, i] - L[i]) / A
+                ae = abs(e)
+                S += ae
+                if ae > mk:
+                    mk = ae
+                if dnorm[i] != 0.0:
+                    y = 1.0 - e / dnorm[i]
+                    if y - 1.0 > overshoot:
+                        overshoot = y - 1.0
+                    if y < ymin:
+                        ymin = y
+                if abs(F[i]) > peak:
+                    peak = abs(F[i])
+            if nev > 0:
+                iae += 0.5 * hprev * (S + S_prev)
+            if t10 < 0.0 and ymin >= 0.1:
+                t10 = t
+            if t90 < 0.0 and ymin >= 0.9:
+                t90 = t
+            pe = 0.0
+            for c in range(3):
+                pe += (refpose[j0, c] - x[c]) ** 2
+            oe = max(abs(refpose[j0, 3] - x[3]), abs(refpose[j0, 4] - x[4]), abs(refpose[j0, 5] - x[5]))
+            if pe > tmax * tmax:
+                tmax = math.sqrt(pe)
+            omax = max(omax, oe)
+            nev += 1
+            S_prev = S
+            if at_coarse:
+                tsum += pe
+                n_rec += 1
                 for i in range(6):
-                    rec_L[n, i] = L[i]
-                    rec_dL[n, i] = dL[i]
-                    rec_F[n, i] = F[i]
-                    rec_Lr[n, i] = refL[j0, i]
-                    rec_dLr[n, i] = refdL[j0, i]
-                    rec_pose[n, i] = refpose[j0, i]
-        if k == n_steps:
+                    Lh[k, i] = L[i]
+                Ch[k] = iae
+                if record and k % sample_every == 0:
+                    n = k // sample_every
+                    for c in range(12):
+                        rec_x[n, c] = x[c]
+                    for i in range(6):
+                        rec_L[n, i] = L[i]
+                        rec_dL[n, i] = dL[i]
+                        rec_F[n, i] = F[i]
+                        rec_Lr[n, i] = refL[j0, i]
+                        rec_dLr[n, i] = refdL[j0, i]
+                        rec_pose[n, i] = refpose[j0, i]
+        if k == k_stop and at_coarse:
             break
         # ---- one RK4 (sub-)step, the PD law evaluated at every stage
         j1 = _ref_index(const, 2 * k + 1)
         j2 = _ref_index(const, 2 * k + 2)
         for c in range(12):
             xs[c] = x[c] + 0.5 * hstep * k1[c]
-        st = closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k2, Lx, dLx, F)
+        st = closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k2, Lx, dLx, Fx)
         for c in range(12):
             xs[c] = x[c] + 0.5 * hstep * k2[c]
-        st |= closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k3, Lx, dLx, F)
+        st |= closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k3, Lx, dLx, Fx)
         for i in range(6):
-            if abs(F[i]) > peak:
-                peak = abs(F[i])
+            if abs(Fx[i]) > peak:
+                peak = abs(Fx[i])
         for c in range(12):
             xs[c] = x[c] + hstep * k3[c]
-        st |= closed_loop_rhs(xs, refL[j2], refdL[j2], refF[j2], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k4, Lx, dLx, F)
+        st |= closed_loop_rhs(xs, refL[j2], refdL[j2], refF[j2], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k4, Lx, dLx, Fx)
         if st != OK:
             status = STATUS_SINGULAR
             break
@@ -208,11 +227,35 @@ def _rollout(
             t = k * dt
         else:
             t = k * dt + sub * hstep
-    # settling time: the last exit from the band of +-band*A around the final leg lengths
+    acc[_A_T] = t_last
+    acc[_A_IAE] = iae
+    acc[_A_SPREV] = S_prev
+    acc[_A_MK] = mk
+    acc[_A_OVER] = overshoot
+    acc[_A_T10] = t10
+    acc[_A_T90] = t90
+    acc[_A_PEAK] = peak
+    acc[_A_TMAX] = tmax
+    acc[_A_TSUM] = tsum
+    acc[_A_OMAX] = omax
+    acc[_A_NEV] = nev
+    acc[_A_NREC] = n_rec
+    acc[_A_FLEG] = fail_leg
+    acc[_A_FVAL] = fail_val
+    acc[_A_STATUS] = status
+    acc[_A_HPREV] = hprev
+
+
+@njit(cache=True)
+def _finalize(acc, Lh, Ch, n_steps, dt, A, band, metrics):
+    """Metrics vector of a finished rollout; the settling time is the last exit from the band of
+    +-band*A around the final leg lengths, and the IAE is integrated up to it."""
+    status = int(acc[_A_STATUS])
+    ts = -1.0
+    iae_ts = 0.0
     if status == STATUS_OK:
         d_next = 0.0
         ts = 0.0
-        iae_ts = 0.0
         for kk in range(n_steps, -1, -1):
             d = 0.0
             for i in range(6):
@@ -224,21 +267,21 @@ def _rollout(
                 break
             d_next = d
     metrics[0] = status
-    metrics[1] = t_last
+    metrics[1] = acc[_A_T]
     metrics[2] = iae_ts
     metrics[3] = ts
-    metrics[4] = iae
-    metrics[5] = overshoot
-    metrics[6] = t10
-    metrics[7] = t90
-    metrics[8] = mk
-    metrics[9] = peak
-    metrics[10] = tmax
-    metrics[11] = math.sqrt(tsum / max(n_rec, 1))
-    metrics[12] = omax
-    metrics[13] = nev
-    metrics[14] = fail_leg
-    metrics[15] = fail_val
+    metrics[4] = acc[_A_IAE]
+    metrics[5] = acc[_A_OVER]
+    metrics[6] = acc[_A_T10]
+    metrics[7] = acc[_A_T90]
+    metrics[8] = acc[_A_MK]
+    metrics[9] = acc[_A_PEAK]
+    metrics[10] = acc[_A_TMAX]
+    metrics[11] = math.sqrt(acc[_A_TSUM] / max(acc[_A_NREC], 1.0))
+    metrics[12] = acc[_A_OMAX]
+    metrics[13] = acc[_A_NEV]
+    metrics[14] = acc[_A_FLEG]
+    metrics[15] = acc[_A_FVAL]
 
 
 @njit(cache=True, parallel=True)
@@ -249,11 +292,21 @@ def _rollout_batch(
 ):  # fmt: skip
     for n in prange(kp.shape[0]):
         r = n * np.int64(record)
-        _rollout(
-            x0, refL, refdL, refF, refpose, const, kp[n], kd[n], dt, n_steps, sample_every, hold_every, n_fine, n_sub,
-            B, P, legp, mp, Ip, g, lo, hi, A, dnorm, band, record,
-            rec_x[r], rec_L[r], rec_dL[r], rec_F[r], rec_Lr[r], rec_dLr[r], rec_pose[r], metrics[n],
+        x = x0.copy()
+        acc = new_accumulator()
+        Fhold = np.zeros(6)
+        Lh = np.empty((n_steps + 1, 6))
+        Ch = np.empty(n_steps + 1)
+        L = np.empty(6)
+        dL = np.empty(6)
+        F = np.empty(6)
+        _advance(
+            x, acc, Fhold, Lh, Ch, 0, n_steps, False,
+            refL, refdL, refF, refpose, const, kp[n], kd[n], dt, sample_every, hold_every, n_fine, n_sub,
+            B, P, legp, mp, Ip, g, lo, hi, A, dnorm, record,
+            rec_x[r], rec_L[r], rec_dL[r], rec_F[r], rec_Lr[r], rec_dLr[r], rec_pose[r], L, dL, F,
         )  # fmt: skip
+        _finalize(acc, Lh, Ch, n_steps, dt, A, band, metrics[n])
 
 
 @dataclass
