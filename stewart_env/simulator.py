@@ -20,7 +20,7 @@ from ._fast import OK, closed_loop_rhs
 from .missions import Mission
 from .model import StewartModel
 
-__all__ = ["Trajectory", "simulate", "simulate_batch", "DEFAULT_DT", "SETTLING_BAND"]
+__all__ = ["Trajectory", "ClosedLoopRollout", "simulate", "simulate_batch", "DEFAULT_DT", "SETTLING_BAND"]
 
 #: Default integration step (s). With the start-up refinement below, RK4 at 1 ms keeps leg
 #: lengths and platform position within 1e-7 m of a run at 1/8 of the step at the upper gain
@@ -287,11 +287,14 @@ def _finalize(acc, Lh, Ch, n_steps, dt, A, band, metrics):
 @njit(cache=True, parallel=True)
 def _rollout_batch(
     x0, refL, refdL, refF, refpose, const, kp, kd, dt, n_steps, sample_every, hold_every, n_fine, n_sub,
-    B, P, legp, mp, Ip, g, lo, hi, A, dnorm, band, record,
+    B, P, legp, mpN, Ip, g, lo, hi, A, dnorm, band, record,
     rec_x, rec_L, rec_dL, rec_F, rec_Lr, rec_dLr, rec_pose, metrics,
 ):  # fmt: skip
+    """Rollout ``n`` uses gains ``kp[n]``, ``kd[n]``, platform mass ``mpN[n]`` and feed-forward
+    ``refF[n]`` (or ``refF[0]`` when one is shared)."""
     for n in prange(kp.shape[0]):
         r = n * np.int64(record)
+        rf = n * np.int64(refF.shape[0] > 1)
         x = x0.copy()
         acc = new_accumulator()
         Fhold = np.zeros(6)
@@ -302,8 +305,8 @@ def _rollout_batch(
         F = np.empty(6)
         _advance(
             x, acc, Fhold, Lh, Ch, 0, n_steps, False,
-            refL, refdL, refF, refpose, const, kp[n], kd[n], dt, sample_every, hold_every, n_fine, n_sub,
-            B, P, legp, mp, Ip, g, lo, hi, A, dnorm, record,
+            refL, refdL, refF[rf], refpose, const, kp[n], kd[n], dt, sample_every, hold_every, n_fine, n_sub,
+            B, P, legp, mpN[n], Ip, g, lo, hi, A, dnorm, record,
             rec_x[r], rec_L[r], rec_dL[r], rec_F[r], rec_Lr[r], rec_dLr[r], rec_pose[r], L, dL, F,
         )  # fmt: skip
         _finalize(acc, Lh, Ch, n_steps, dt, A, band, metrics[n])
@@ -391,10 +394,6 @@ def _setup(model, mission, t_end, dt, sample_dt, gravity_compensation, start, co
     const = mission.constant
     times = np.zeros(1) if const else np.arange(2 * n_steps + 1) * (0.5 * dt)
     Lr, dLr, pose = mission.reference(model, times)
-    if gravity_compensation:
-        Fff = model.static_forces(pose)
-    else:
-        Fff = np.zeros_like(Lr)
     q0 = mission.start_pose(model) if start is None else np.asarray(start, float)
     if q0.shape != (6,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"start must be a finite pose of shape (6,), got {start!r}")
@@ -410,7 +409,7 @@ def _setup(model, mission, t_end, dt, sample_dt, gravity_compensation, start, co
     else:
         A, dnorm = 1.0, np.zeros(6)
     return dict(
-        x0=x0, Lr=np.ascontiguousarray(Lr), dLr=np.ascontiguousarray(dLr), Fff=np.ascontiguousarray(Fff),
+        x0=x0, Lr=np.ascontiguousarray(Lr), dLr=np.ascontiguousarray(dLr), gravity_compensation=bool(gravity_compensation),
         pose=np.ascontiguousarray(pose), const=const, dt=dt, n_steps=n_steps, sample_every=sample_every,
         hold_every=hold_every, A=float(A), dnorm=dnorm,
         n_fine=int(math.ceil(STARTUP_SPAN / dt - 1e-9)) if const and hold_every == 0 else 0, n_sub=STARTUP_SUBSTEPS,
@@ -452,18 +451,44 @@ def _failure(m: np.ndarray) -> str | None:
     return f"diverged: non-finite or runaway state after t = {m[1]:.4f} s"
 
 
-def _run(model, kp, kd, setup, record):
+def _payloads(model: StewartModel, payload: Any, N: int) -> np.ndarray:
+    if payload is None:
+        return np.full(N, model.payload)
+    arr = np.asarray(payload, float)
+    if arr.ndim == 0:
+        arr = np.full(N, float(arr))
+    if arr.shape != (N,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"payload must be None, a mass >= 0 or N = {N} masses >= 0 (kg), got {payload!r}")
+    return arr
+
+
+def _feedforward(model: StewartModel, setup: dict, payloads: np.ndarray) -> np.ndarray:
+    """Gravity-compensation forces of the reference poses, (1 or N, n_ref, 6)."""
+    pose = setup["pose"]
+    if not setup["gravity_compensation"]:
+        return np.zeros((1,) + pose.shape)
+    uniq, inv = np.unique(payloads, return_inverse=True)
+    per = [model.replace(payload=float(p)).static_forces(pose) for p in uniq]
+    if len(uniq) == 1:
+        return np.ascontiguousarray(per[0][None])
+    return np.ascontiguousarray(np.stack([per[i] for i in inv.ravel()]))
+
+
+def _run(model, kp, kd, setup, record, payloads=None):
     N = kp.shape[0]
     s = setup
+    payloads = _payloads(model, payloads, N)
+    Fff = _feedforward(model, setup, payloads)
     n_rec = s["n_steps"] // s["sample_every"] + 1 if record else 1
     R = N if record else 1
     rec = [np.zeros((R, n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6)]
     metrics = np.zeros((N, _N_METRICS))
     lo, hi = model.stroke
-    B, P, legp, mp, Ip, g = model._dyn()
+    B, P, legp, _, Ip, g = model._dyn()
+    mpN = model.platform_mass + payloads
     _rollout_batch(
-        s["x0"], s["Lr"], s["dLr"], s["Fff"], s["pose"], s["const"], kp, kd, s["dt"], s["n_steps"],
-        s["sample_every"], s["hold_every"], s["n_fine"], s["n_sub"], B, P, legp, mp, Ip, g, lo, hi, s["A"], s["dnorm"],
+        s["x0"], s["Lr"], s["dLr"], Fff, s["pose"], s["const"], kp, kd, s["dt"], s["n_steps"],
+        s["sample_every"], s["hold_every"], s["n_fine"], s["n_sub"], B, P, legp, mpN, Ip, g, lo, hi, s["A"], s["dnorm"],
         SETTLING_BAND, record, *rec, metrics,
     )  # fmt: skip
     return rec, metrics, n_rec
@@ -527,14 +552,124 @@ def simulate_batch(
     start: Any = None,
     control_period: float | None = None,
     record: bool = False,
+    payload: Any = None,
 ) -> list[Trajectory]:
     """``N`` rollouts for gains of shape (N, 6), in parallel threads, equal to ``N`` ``simulate`` calls.
 
     With ``record=False`` (the default) only the metrics are kept, which is what tuners need.
+    ``payload`` (None, a mass or N masses, kg) overrides the model's payload per rollout, exactly as
+    ``simulate(model.replace(payload=p), ...)`` would.
     """
     kpN, kdN = _batch_gains("kp", kp), _batch_gains("kd", kd)
     if kpN.shape != kdN.shape:
         raise ValueError(f"kp and kd must have the same shape, got {kpN.shape} and {kdN.shape}")
     setup = _setup(model, mission, t_end, dt, sample_dt, gravity_compensation, start, control_period)
-    rec, metrics, _ = _run(model, kpN, kdN, setup, record)
+    rec, metrics, _ = _run(model, kpN, kdN, setup, record, payload)
     return [_trajectory(rec, metrics, n, setup, record) for n in range(kpN.shape[0])]
+
+
+class ClosedLoopRollout:
+    """A rollout advanced interval by interval, with gains that may change between intervals.
+
+    The numbers equal those of :func:`simulate` when the gains stay constant: the same kernel runs
+    the same steps, and the state and running metrics carry over between intervals.
+
+    >>> r = ClosedLoopRollout(model, missions.leg_step(model, 0.1), t_end=1.0)
+    >>> while not r.done:
+    ...     r.advance(kp, kd, 10)          # 10 steps of dt
+    >>> traj = r.result()
+    """
+
+    def __init__(
+        self,
+        model: StewartModel,
+        mission: Mission,
+        *,
+        t_end: float,
+        dt: float | None = None,
+        sample_dt: float | None = None,
+        gravity_compensation: bool = False,
+        start: Any = None,
+        control_period: float | None = None,
+        record: bool = False,
+    ):
+        self.model = model
+        self.setup = s = _setup(model, mission, t_end, dt, sample_dt, gravity_compensation, start, control_period)
+        self.record = bool(record)
+        n = s["n_steps"]
+        n_rec = n // s["sample_every"] + 1 if record else 1
+        self._rec = [np.zeros((n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6)]
+        self._Fff = _feedforward(model, s, np.array([model.payload]))[0]
+        self.x = s["x0"].copy()
+        self._acc = new_accumulator()
+        self._Fhold = np.zeros(6)
+        self._Lh = np.empty((n + 1, 6))
+        self._Ch = np.empty(n + 1)
+        self.L = np.empty(6)
+        self.dL = np.empty(6)
+        self.F = np.empty(6)
+        self.k = 0  # coarse steps done
+        self._started = False
+
+    @property
+    def n_steps(self) -> int:
+        return self.setup["n_steps"]
+
+    @property
+    def dt(self) -> float:
+        return self.setup["dt"]
+
+    @property
+    def t(self) -> float:
+        return self.k * self.dt
+
+    @property
+    def failed(self) -> bool:
+        return int(self._acc[_A_STATUS]) != STATUS_OK
+
+    @property
+    def done(self) -> bool:
+        return self.failed or (self._started and self.k >= self.n_steps)
+
+    @property
+    def iae(self) -> float:
+        """Normalised IAE accumulated so far (sum over legs of int |e_i| / A dt)."""
+        return float(self._acc[_A_IAE])
+
+    @property
+    def step_size(self) -> float:
+        return self.setup["A"]
+
+    @property
+    def leg_reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(L_ref, dL_ref)`` at the current time."""
+        j = 0 if self.setup["const"] else 2 * self.k
+        return self.setup["Lr"][j], self.setup["dLr"][j]
+
+    def advance(self, kp: Any, kd: Any, steps: int) -> None:
+        """Run ``steps`` steps of ``dt`` (fewer at the horizon) with gains ``kp``, ``kd``."""
+        if self.done:
+            raise RuntimeError("the rollout is finished (horizon reached or failed)")
+        kp6, kd6 = _gains("kp", kp), _gains("kd", kd)
+        steps = int(steps)
+        if steps < 1:
+            raise ValueError(f"steps must be >= 1, got {steps}")
+        s = self.setup
+        B, P, legp, mp, Ip, g = self.model._dyn()
+        lo, hi = self.model.stroke
+        k_stop = min(self.k + steps, s["n_steps"])
+        _advance(
+            self.x, self._acc, self._Fhold, self._Lh, self._Ch, self.k, k_stop, self._started,
+            s["Lr"], s["dLr"], self._Fff, s["pose"], s["const"], kp6, kd6, s["dt"], s["sample_every"],
+            s["hold_every"], s["n_fine"], s["n_sub"], B, P, legp, mp, Ip, g, lo, hi, s["A"], s["dnorm"],
+            self.record, *self._rec, self.L, self.dL, self.F,
+        )  # fmt: skip
+        self._started = True
+        self.k = k_stop if not self.failed else int(round(self._acc[_A_T] / s["dt"]))
+
+    def result(self) -> Trajectory:
+        """The :class:`Trajectory` of the rollout so far (metrics final once ``done``)."""
+        metrics = np.zeros((1, _N_METRICS))
+        _finalize(self._acc, self._Lh, self._Ch, self.k, self.dt, self.setup["A"], SETTLING_BAND, metrics[0])
+        rec = [r[None] for r in self._rec]
+        return _trajectory(rec, metrics, 0, self.setup, self.record)

@@ -155,3 +155,35 @@ def test_bad_arguments_are_named(table1, kwargs, match):
 def test_leg_step_rejects_out_of_stroke(table1):
     with pytest.raises(ValueError, match="stroke"):
         missions.leg_step(table1, 1.0)
+
+
+def test_batch_payloads_equal_single_models(table1):
+    mis = missions.leg_step(table1, 0.1)
+    payloads = np.array([0.0, 50.0, 100.0, 200.0])
+    for gc in (False, True):
+        batch = simulate_batch(table1, np.full((4, 6), 8e5), np.full((4, 6), 3e4), mis, t_end=0.5, payload=payloads, gravity_compensation=gc)
+        for b, p in zip(batch, payloads):
+            one = simulate(table1.replace(payload=p), 8e5, 3e4, mis, t_end=0.5, gravity_compensation=gc)
+            assert b.metrics == one.metrics
+    with pytest.raises(ValueError, match="payload"):
+        simulate_batch(table1, np.full((2, 6), 8e5), np.full((2, 6), 3e4), mis, t_end=0.1, payload=[1.0, -2.0])
+
+
+@pytest.mark.parametrize("case", ["step", "circle+gc", "zoh"])
+def test_interval_rollout_equals_simulate(table1, case):
+    from stewart_env.simulator import ClosedLoopRollout
+
+    mis, gc, cp = {
+        "step": (missions.leg_step(table1, 0.1), False, None),
+        "circle+gc": (missions.circle(period=1.0), True, None),
+        "zoh": (missions.leg_step(table1, 0.05), False, 0.002),
+    }[case]
+    one = simulate(table1, PAPER_KP, PAPER_KD, mis, t_end=0.6, gravity_compensation=gc, control_period=cp, sample_dt=0.01)
+    r = ClosedLoopRollout(table1, mis, t_end=0.6, gravity_compensation=gc, control_period=cp, sample_dt=0.01, record=True)
+    while not r.done:
+        r.advance(PAPER_KP, PAPER_KD, 10)
+    split = r.result()
+    assert split.metrics == one.metrics
+    np.testing.assert_array_equal(split.q, one.q)
+    with pytest.raises(RuntimeError, match="finished"):
+        r.advance(PAPER_KP, PAPER_KD, 10)
