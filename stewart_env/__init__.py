@@ -30,3 +30,13 @@ from .cost import PAPER_WEIGHTS, CostWeights, cost_terms, step_cost  # noqa: E40
 from .simulator import DEFAULT_DT, Trajectory, simulate, simulate_batch  # noqa: E402
 
 __all__ += ["missions", "PAPER_WEIGHTS", "CostWeights", "cost_terms", "step_cost", "DEFAULT_DT", "Trajectory", "simulate", "simulate_batch"]
+
+from .envs import StewartGainScheduleEnv, StewartPDEnv, StewartPDVectorEnv, register_envs  # noqa: E402
+from .gains import KD_BOUNDS, KP_BOUNDS, PAPER_GAINS, action_to_gains, gains_to_action  # noqa: E402
+
+register_envs()
+
+__all__ += [
+    "StewartPDEnv", "StewartGainScheduleEnv", "StewartPDVectorEnv", "register_envs",
+    "KP_BOUNDS", "KD_BOUNDS", "PAPER_GAINS", "action_to_gains", "gains_to_action",
+]  # fmt: skip

@@ -1,0 +1,174 @@
+"""StewartGainSchedule-v0: the same machine and cost, with the gains chosen every control interval."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..gains import action_to_gains
+from ..simulator import ClosedLoopRollout
+from .stewart_pd import check_action
+from .task import N_TASK_FEATURES, TaskConfig, task_features
+
+__all__ = ["StewartGainScheduleEnv"]
+
+#: Observation clip for the normalised leg errors and rates (documented in the space).
+OBS_CLIP = 5.0
+#: Time constant (s) that turns leg-rate errors into the units of the leg errors.
+RATE_TIME = 0.1
+
+
+class StewartGainScheduleEnv(gym.Env):
+    """Schedule the twelve PD gains of the Stewart manipulator during the response.
+
+    ## Description
+    The machine, missions and cost of ``StewartPD-v0``, but the agent picks the gains again every
+    control interval (default 10 ms) from the current leg errors: a learned gain schedule can do
+    what no fixed-gain tuner can. The simulation is continuous across intervals: with a constant
+    action the episode's rewards add up to ``StewartPD-v0``'s reward for the same gains.
+
+    ## Action Space
+    ``Box(-1, 1, (12,), float32)``, mapped as in ``StewartPD-v0`` (log scale to Kp in
+    [1e4, 1e6] N/m, Kd in [1e3, 1e5] N s/m). Out-of-range values are clipped
+    (``info["action_clipped"]``); NaN or infinite components raise ``ValueError``.
+
+    ## Observation Space
+    ``Box((23,), float32)``: leg errors ``(L_ref - L) / A`` (6), leg-rate errors
+    ``(dL_ref - dL) / (A / 0.1 s)`` (6), both clipped to [-5, 5]; elapsed time ``t / T`` in [0, 1];
+    and the 10 task features of ``StewartPD-v0`` in [-1, 1]. ``A`` is the step size (or the
+    circle radius).
+
+    ## Rewards
+    The cost increment of the interval: ``-w1 * dIAE`` (the normalised leg-error integral over the
+    interval). The last step also carries the rest of the episode cost, so that the sum of the
+    rewards is exactly minus the eq. 16 cost of the whole response (the settling-time term, the
+    IAE beyond the settling time taken back, or the unsettled / failure penalty).
+
+    ## Starting State
+    At rest at the mission's start pose; payload as in ``StewartPD-v0``.
+
+    ## Episode End
+    ``truncated`` at the horizon; ``terminated`` when the rollout fails (a leg leaves the stroke,
+    a singular pose, divergence), with the reason in ``info["failure"]``. The final ``info`` holds
+    the episode's ``cost`` and step metrics.
+
+    ## Arguments
+    Those of ``StewartPD-v0`` plus ``control_interval`` (s, a multiple of ``dt``, default 0.01).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, control_interval: float = 0.01, **task: Any):
+        self.task = TaskConfig.build(**task)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        dt = self.task.dt or 1e-3
+        ratio = float(control_interval) / dt if math.isfinite(float(control_interval)) else math.nan
+        if not (ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(f"control_interval ({control_interval!r}) must be a positive multiple of dt ({dt})")
+        self.control_interval = float(control_interval)
+        self._steps_per_action = int(round(ratio))
+        self.action_space = spaces.Box(-1.0, 1.0, (12,), np.float32)
+        low = np.concatenate([np.full(12, -OBS_CLIP), [0.0], np.full(N_TASK_FEATURES, -1.0)]).astype(np.float32)
+        high = np.concatenate([np.full(12, OBS_CLIP), [1.0], np.full(N_TASK_FEATURES, 1.0)]).astype(np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._payload = self.task.payload
+        self.model = self.task.make_model(self._payload)
+        self.mission = self.task.make_mission(self.model)
+        self._rollout: ClosedLoopRollout | None = None
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._payload = self.task.sample_payload(self.np_random)
+        if self._payload != self.model.payload:
+            self.model = self.model.replace(payload=self._payload)
+            self.mission = self.task.make_mission(self.model)
+        self._rollout = ClosedLoopRollout(
+            self.model, self.mission, t_end=self.task.t_end, dt=self.task.dt,
+            gravity_compensation=self.task.gravity_compensation,
+        )  # fmt: skip
+        self._cost_so_far = 0.0
+        q0 = self.mission.start_pose(self.model)
+        self._L = self.model.inverse_kinematics(q0)
+        self._dL = np.zeros(6)
+        self._F = None
+        self._q = q0
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), {"payload": self._payload}
+
+    def step(self, action: Any):
+        if self._rollout is None:
+            raise RuntimeError("call reset() before step()")
+        a, clipped = check_action(action)
+        kp, kd = action_to_gains(a)
+        r = self._rollout
+        r.advance(kp, kd, self._steps_per_action)
+        self._L, self._dL, self._F, self._q = r.L.copy(), r.dL.copy(), r.F.copy(), r.x[:6].copy()
+        info: dict[str, Any] = {"kp": kp, "kd": kd, "t": r.t, "action_clipped": clipped, "failure": None}
+        if r.done:
+            traj = r.result()
+            terms = self.task.cost(traj.metrics, traj.failure, self.model)
+            total = float(terms["cost"])
+            m = traj.metrics
+            T = self.task.t_end
+            info.update(
+                cost=total, iae_term=float(terms["iae_term"]), time_term=float(terms["time_term"]),
+                penalty=float(terms["penalty"]), settled=bool(m["settled"]),
+                settling_time=float(m["settling_time_raw"]) if np.isfinite(m["settling_time_raw"]) else T,
+                overshoot=float(m["overshoot"]), steady_state_error=float(m["steady_state_error"]),
+                peak_force=float(m["peak_force"]), task_error_max=float(m["task_error_max"]),
+                task_error_rms=float(m["task_error_rms"]), failure=traj.failure, payload=self._payload,
+            )  # fmt: skip
+        else:
+            total = self.task.cost_weights.w1 * r.iae / (1.0 if self.task.mission == "step" else self.task.scale)
+        reward = -(total - self._cost_so_far)
+        self._cost_so_far = total
+        terminated = bool(r.failed)
+        truncated = bool(r.done and not r.failed)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), float(reward), terminated, truncated, info
+
+    def _obs(self) -> np.ndarray:
+        r = self._rollout
+        A = self.task.scale
+        if r is None or not r._started:
+            Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
+            Lr, dLr, t = Lr[0], dLr[0], 0.0
+        else:
+            Lr, dLr = r.leg_reference
+            t = r.t
+        e = np.clip((Lr - self._L) / A, -OBS_CLIP, OBS_CLIP)
+        ed = np.clip((dLr - self._dL) * RATE_TIME / A, -OBS_CLIP, OBS_CLIP)
+        tt = min(1.0, t / self.task.t_end)
+        return np.concatenate([e, ed, [tt], task_features(self.task, self._payload)]).astype(np.float32)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from ..rendering import StewartRenderer
+
+            self._renderer = StewartRenderer(self.model)
+        t = 0.0 if self._rollout is None else self._rollout.t
+        img = self._renderer.frame(self._q if self._rollout is not None else self.mission.start_pose(self.model), self._F, f"t = {t:.2f} s")
+        if self.render_mode == "human":
+            self._renderer.show(img)
+            return None
+        return img
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,186 @@
+"""StewartPD-v0: the paper's gain-tuning problem as a one-decision Gymnasium environment."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..gains import action_to_gains
+from ..simulator import Trajectory, simulate
+from .task import N_TASK_FEATURES, TaskConfig, task_features
+
+__all__ = ["StewartPDEnv", "check_action"]
+
+
+def check_action(action: Any, shape: tuple[int, ...] = (12,)) -> tuple[np.ndarray, bool]:
+    """Validate an action: NaN/inf raise naming the component, wrong shapes raise, values
+    outside [-1, 1] are clipped (returned flag True)."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        i = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"action must be finite; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
+    clipped = bool(np.any(np.abs(a) > 1.0))
+    return np.clip(a, -1.0, 1.0), clipped
+
+
+class StewartPDEnv(gym.Env):
+    """Tune the twelve PD gains of a 6-DOF Stewart manipulator in one decision.
+
+    ## Description
+    The seed paper's problem (Omran et al.): a joint-space PD controller per leg (eq. 15),
+    ``F_i = Kp_i (Lref_i - L_i) + Kd_i (dLref_i - dL_i)``, drives the Table I manipulator through a
+    step of the leg references (or the circular mission of eq. 17). An episode is one decision:
+    the agent picks the gains, the whole closed-loop response is simulated (Newton-Euler model,
+    RK4), and the reward is minus the paper's cost (eq. 16).
+
+    ## Action Space
+    ``Box(-1, 1, (12,), float32)``: ``[kp_1..kp_6, kd_1..kd_6]`` mapped log-uniformly to
+    Kp in [1e4, 1e6] N/m and Kd in [1e3, 1e5] N s/m (:func:`stewart_env.gains.action_to_gains`,
+    inverse :func:`~stewart_env.gains.gains_to_action`). Values outside [-1, 1] are clipped and
+    ``info["action_clipped"]`` is True; NaN or infinite components raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-1, 1, (10,), float32)`` describing the task, constant within an episode:
+    ``[payload / 500 kg, mission (-1 step, +1 circle), amplitude / 0.5 m (step amplitude or
+    circle radius), step direction (6, max-abs 1; zeros for the circle), gravity compensation
+    (-1 off, +1 on)]``.
+
+    ## Rewards
+    ``-cost`` (a Python float). Step mission: eq. 16,
+    ``w1 * sum_i int_0^ts |e_i| / A dt + w2 * ts`` with the 2 % settling time ``ts`` and errors
+    normalised by the step size ``A``; an unsettled response costs ``w1 * IAE(T) + 2 w2 T``.
+    Circle: ``w1 * sum_i int_0^T |e_i| / radius dt``. A failed rollout (a leg out of stroke, a
+    singular pose, divergence) gets a finite penalty larger than any successful cost.
+    See ``docs/simulator.md``.
+
+    ## Starting State
+    The platform at rest at home (``[0, 0, 1, 0, 0, 0]``; for the circle, its start point). The
+    payload is ``payload`` or, with ``payload_range``, drawn uniformly on each reset from the
+    environment's seeded generator.
+
+    ## Episode End
+    After the single step: ``terminated = True``, ``truncated = False``. ``info`` holds ``kp``,
+    ``kd``, ``cost``, ``iae_term``, ``time_term``, ``penalty``, the step metrics
+    (``settling_time``, ``settled``, ``overshoot``, ``rise_time``, ``steady_state_error``,
+    ``peak_force``, ``task_error_max``, ``task_error_rms``), ``payload``, ``failure`` (None or
+    the reason) and ``action_clipped``. Every number is finite: a settling or rise time that did
+    not happen (a failed rollout, a response that never rose) reads as the horizon.
+
+    ## Arguments
+    ``payload`` (kg, default 0), ``payload_range`` ((low, high) kg or None), ``mission``
+    (``"step"`` or ``"circle"``), ``step_amplitude`` (m, default 0.1), ``step_direction`` (6
+    numbers, default all legs), ``circle_radius`` (0.01 m), ``circle_period`` (4 s),
+    ``cost_weights`` ((w1, w2) or :class:`~stewart_env.cost.CostWeights`), ``horizon`` (s;
+    default 1 s for the step, the period for the circle), ``dt`` (integration step, default 1 ms),
+    ``geometry`` (``"table1"`` or ``"table1-literal"``), ``gravity_compensation`` (bool),
+    ``render_mode`` (``"rgb_array"`` or ``"human"``).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, **task: Any):
+        self.task = TaskConfig.build(**task)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (12,), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (N_TASK_FEATURES,), np.float32)
+        self._payload = self.task.payload
+        self.model = self.task.make_model(self._payload)
+        self.mission = self.task.make_mission(self.model)
+        self._last: Trajectory | None = None
+        self._renderer = None
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._payload = self.task.sample_payload(self.np_random)
+        if self._payload != self.model.payload:
+            self.model = self.model.replace(payload=self._payload)
+            self.mission = self.task.make_mission(self.model)
+        self._last = None
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), {"payload": self._payload}
+
+    def step(self, action: Any):
+        kp, kd, clipped = self.decode(action)
+        traj = simulate(
+            self.model, kp, kd, self.mission, t_end=self.task.t_end, dt=self.task.dt,
+            gravity_compensation=self.task.gravity_compensation, record=self.render_mode is not None,
+            sample_dt=self._sample_dt() if self.render_mode is not None else None,
+        )  # fmt: skip
+        return self.outcome(kp, kd, clipped, traj)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from ..rendering import StewartRenderer
+
+            self._renderer = StewartRenderer(self.model)
+        if self._last is not None and self._last.t.size:
+            q, F, title = self._last.q[-1], self._last.F[-1], f"t = {self._last.t[-1]:.2f} s"
+        else:
+            q, F, title = self.mission.start_pose(self.model), None, "start"
+        img = self._renderer.frame(q, F, title)
+        if self.render_mode == "human":
+            self._renderer.show(img)
+            return None
+        return img
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------ pieces (shared with the vector env)
+    def decode(self, action: Any) -> tuple[np.ndarray, np.ndarray, bool]:
+        a, clipped = check_action(action)
+        kp, kd = action_to_gains(a)
+        return kp, kd, clipped
+
+    def outcome(self, kp: np.ndarray, kd: np.ndarray, clipped: bool, traj: Trajectory):
+        self._last = traj
+        terms = self.task.cost(traj.metrics, traj.failure, self.model)
+        m = traj.metrics
+        T = self.task.t_end
+        ts = m["settling_time_raw"]
+        info = {
+            "kp": kp.copy(),
+            "kd": kd.copy(),
+            "cost": float(terms["cost"]),
+            "iae_term": float(terms["iae_term"]),
+            "time_term": float(terms["time_term"]),
+            "penalty": float(terms["penalty"]),
+            "settling_time": float(ts) if np.isfinite(ts) else T,
+            "settled": bool(m["settled"]),
+            "overshoot": float(m["overshoot"]),
+            "rise_time": float(m["rise_time"]) if np.isfinite(m["rise_time"]) else T,
+            "steady_state_error": float(m["steady_state_error"]),
+            "peak_force": float(m["peak_force"]),
+            "task_error_max": float(m["task_error_max"]),
+            "task_error_rms": float(m["task_error_rms"]),
+            "payload": float(self._payload),
+            "failure": traj.failure,
+            "action_clipped": bool(clipped),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), -float(terms["cost"]), True, False, info
+
+    def _obs(self) -> np.ndarray:
+        return task_features(self.task, self._payload)
+
+    def _sample_dt(self) -> float:
+        dt = self.task.dt or 1e-3
+        return dt * max(1, int(round(0.01 / dt)))

@@ -1,0 +1,147 @@
+"""The tuning task shared by the environments: machine, mission, cost, and the task observation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import missions
+from ..cost import PAPER_WEIGHTS, CostWeights, cost_terms
+from ..model import GEOMETRIES, StewartModel
+
+__all__ = ["TaskConfig", "MAX_PAYLOAD", "task_features", "N_TASK_FEATURES"]
+
+#: Payload normalisation (kg): observations report payload / MAX_PAYLOAD.
+MAX_PAYLOAD = 500.0
+#: Step amplitude and circle radius normalisation (m).
+MAX_AMPLITUDE = 0.5
+N_TASK_FEATURES = 10
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Validated arguments of the tuning task (see the environments' docstrings)."""
+
+    payload: float = 0.0
+    payload_range: tuple[float, float] | None = None
+    mission: str = "step"
+    step_amplitude: float = 0.1
+    step_direction: tuple[float, ...] | None = None
+    circle_radius: float = 0.01
+    circle_period: float = 4.0
+    cost_weights: CostWeights = PAPER_WEIGHTS
+    horizon: float | None = None
+    dt: float | None = None
+    geometry: str = "table1"
+    gravity_compensation: bool = False
+
+    @classmethod
+    def build(cls, **kw: Any) -> "TaskConfig":
+        w = kw.get("cost_weights")
+        if w is None:
+            kw["cost_weights"] = PAPER_WEIGHTS
+        elif not isinstance(w, CostWeights):
+            if isinstance(w, dict):
+                kw["cost_weights"] = CostWeights(**w)
+            else:
+                w1, w2 = w
+                kw["cost_weights"] = CostWeights(float(w1), float(w2))
+        cfg = cls(**kw)
+        cfg._validate()
+        return cfg
+
+    def _validate(self) -> None:
+        def finite(name, v, lo=None, hi=None, strict=False):
+            ok = isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(float(v))
+            if ok and lo is not None:
+                ok = float(v) > lo if strict else float(v) >= lo
+            if ok and hi is not None:
+                ok = float(v) <= hi
+            if not ok:
+                raise ValueError(f"{name} must be a finite number in [{lo}, {hi}], got {v!r}")
+
+        finite("payload", self.payload, 0.0, MAX_PAYLOAD)
+        if self.payload_range is not None:
+            lo_hi = tuple(self.payload_range)
+            if len(lo_hi) != 2:
+                raise ValueError(f"payload_range must be (low, high) in kg, got {self.payload_range!r}")
+            finite("payload_range[0]", lo_hi[0], 0.0, MAX_PAYLOAD)
+            finite("payload_range[1]", lo_hi[1], 0.0, MAX_PAYLOAD)
+            if lo_hi[0] > lo_hi[1]:
+                raise ValueError(f"payload_range must have low <= high, got {self.payload_range!r}")
+        if self.mission not in ("step", "circle"):
+            raise ValueError(f"mission must be 'step' or 'circle', got {self.mission!r}")
+        finite("step_amplitude", self.step_amplitude, -MAX_AMPLITUDE, MAX_AMPLITUDE)
+        if self.step_amplitude == 0:
+            raise ValueError("step_amplitude must be non-zero")
+        if self.step_direction is not None:
+            d = np.asarray(self.step_direction, float)
+            if d.shape != (6,) or not np.all(np.isfinite(d)) or not np.any(d):
+                raise ValueError(f"step_direction must be 6 finite numbers, not all zero, got {self.step_direction!r}")
+        finite("circle_radius", self.circle_radius, 0.0, MAX_AMPLITUDE, strict=True)
+        finite("circle_period", self.circle_period, 0.0, 60.0, strict=True)
+        if self.horizon is not None:
+            finite("horizon", self.horizon, 0.0, 60.0, strict=True)
+        if self.dt is not None:
+            finite("dt", self.dt, 0.0, 0.01, strict=True)
+        if self.geometry not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {sorted(GEOMETRIES)}, got {self.geometry!r}")
+        # the step target must lie inside the stroke (raises with the lengths otherwise)
+        self.make_mission(StewartModel.table1(geometry=self.geometry))
+
+    # ------------------------------------------------------------------
+    @property
+    def t_end(self) -> float:
+        if self.horizon is not None:
+            return float(self.horizon)
+        return 1.0 if self.mission == "step" else float(self.circle_period)
+
+    def sample_payload(self, rng: np.random.Generator) -> float:
+        if self.payload_range is None:
+            return float(self.payload)
+        lo, hi = self.payload_range
+        return float(rng.uniform(lo, hi))
+
+    def make_model(self, payload: float) -> StewartModel:
+        return StewartModel.table1(geometry=self.geometry, payload=payload)
+
+    def make_mission(self, model: StewartModel) -> missions.Mission:
+        if self.mission == "step":
+            return missions.leg_step(model, self.step_amplitude, self.step_direction)
+        return missions.circle(period=self.circle_period, radius=self.circle_radius)
+
+    @property
+    def scale(self) -> float:
+        """Normalising size of the leg errors: the step amplitude, or the circle radius."""
+        return abs(self.step_amplitude) if self.mission == "step" else self.circle_radius
+
+    def cost(self, metrics: dict, failure: str | None, model: StewartModel) -> dict[str, float]:
+        """Eq. 16 for a step; for the circle ``w1 * sum_i int |e_i| / radius dt``."""
+        span = model.stroke[1] - model.stroke[0]
+        if self.mission == "step":
+            return cost_terms(metrics, failure, self.t_end, span, self.cost_weights)
+        m = dict(metrics, step_size=self.scale)
+        if failure is not None:
+            return cost_terms(m, failure, self.t_end, span, self.cost_weights)
+        a = self.cost_weights.w1 * metrics["iae_total"] / self.scale
+        return {"cost": a, "iae_term": a, "time_term": 0.0, "penalty": 0.0}
+
+
+def task_features(cfg: TaskConfig, payload: float) -> np.ndarray:
+    """The task description: ``[payload/500, mission (-1 step, +1 circle), amplitude/0.5,
+    direction (6), gravity compensation (-1/+1)]``, float32 in [-1, 1]."""
+    f = np.zeros(N_TASK_FEATURES, dtype=np.float32)
+    f[0] = payload / MAX_PAYLOAD
+    if cfg.mission == "step":
+        f[1] = -1.0
+        f[2] = cfg.step_amplitude / MAX_AMPLITUDE
+        d = np.ones(6) if cfg.step_direction is None else np.asarray(cfg.step_direction, float)
+        f[3:9] = d / np.abs(d).max()
+    else:
+        f[1] = 1.0
+        f[2] = cfg.circle_radius / MAX_AMPLITUDE
+    f[9] = 1.0 if cfg.gravity_compensation else -1.0
+    return f

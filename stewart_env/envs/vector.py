@@ -1,0 +1,109 @@
+"""A native vector form of StewartPD-v0: one ``simulate_batch`` call per step for all sub-envs.
+
+``gym.make_vec("StewartPD-v0", num_envs=64, vectorization_mode="vector_entry_point")`` builds it.
+It keeps one :class:`StewartPDEnv` per slot for the bookkeeping (seeding, payload draws,
+observations, infos) and runs the rollouts of every slot that steps in one batch on both cores,
+so it returns exactly what ``SyncVectorEnv`` over the same envs returns.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..simulator import simulate_batch
+from .stewart_pd import StewartPDEnv
+
+__all__ = ["StewartPDVectorEnv"]
+
+
+class StewartPDVectorEnv(VectorEnv):
+    """``num_envs`` copies of StewartPD-v0 evaluated together (see the module docstring).
+
+    Arguments: ``num_envs``, ``autoreset_mode`` (``AutoresetMode.NEXT_STEP`` as in
+    ``SyncVectorEnv`` by default, or ``SAME_STEP``), and the keyword arguments of StewartPD-v0.
+    """
+
+    metadata = {**StewartPDEnv.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, max_episode_steps: int | None = None, **kwargs: Any):
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        self.metadata = {**StewartPDEnv.metadata, "autoreset_mode": self.autoreset_mode}
+        self.envs = [StewartPDEnv(**kwargs) for _ in range(self.num_envs)]
+        self.render_mode = self.envs[0].render_mode
+        self.single_action_space = self.envs[0].action_space
+        self.single_observation_space = self.envs[0].observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._obs = np.zeros((self.num_envs,) + self.single_observation_space.shape, np.float32)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed list must have length num_envs={self.num_envs}, got {len(seeds)}")
+        infos: dict = {}
+        for i, (env, s) in enumerate(zip(self.envs, seeds)):
+            self._obs[i], info = env.reset(seed=s, options=options)
+            infos = self._add_info(infos, info, i)
+        self._autoreset[:] = False
+        return self._obs.copy(), infos
+
+    def step(self, actions: Any):
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) + self.single_action_space.shape:
+            raise ValueError(f"actions must have shape {(self.num_envs,) + self.single_action_space.shape}, got {actions.shape}")
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        env_infos: list[dict | None] = [None] * self.num_envs
+        stepping = [i for i in range(self.num_envs) if not (self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset[i])]
+        for i in range(self.num_envs):
+            if i not in stepping:
+                self._obs[i], env_infos[i] = self.envs[i].reset()
+        if stepping:
+            decoded = [self.envs[i].decode(actions[i]) for i in stepping]
+            e0 = self.envs[stepping[0]]
+            trajs = simulate_batch(
+                e0.model, np.stack([d[0] for d in decoded]), np.stack([d[1] for d in decoded]), e0.mission,
+                t_end=e0.task.t_end, dt=e0.task.dt, gravity_compensation=e0.task.gravity_compensation,
+                payload=[self.envs[i].model.payload for i in stepping],
+                record=self.render_mode is not None, sample_dt=e0._sample_dt() if self.render_mode is not None else None,
+            )  # fmt: skip
+            for i, (kp, kd, clipped), traj in zip(stepping, decoded, trajs):
+                self._obs[i], rewards[i], terminated[i], truncated[i], info = self.envs[i].outcome(kp, kd, clipped, traj)
+                if self.autoreset_mode == AutoresetMode.SAME_STEP:
+                    info = {"final_obs": self._obs[i].copy(), "final_info": info}
+                    self._obs[i], reset_info = self.envs[i].reset()
+                    env_infos[i] = (info, reset_info)
+                else:
+                    env_infos[i] = info
+        infos: dict = {}
+        for i, info in enumerate(env_infos):
+            if isinstance(info, tuple):  # SAME_STEP: final_obs / final_info first, then the reset info
+                infos = self._add_info(infos, info[0], i)
+                infos = self._add_info(infos, info[1], i)
+            else:
+                infos = self._add_info(infos, info, i)
+        self._autoreset = terminated | truncated
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def render(self):
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()

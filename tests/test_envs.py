@@ -1,0 +1,281 @@
+"""Gymnasium environments: registration, API checks, determinism, fuzzing, vector = sync, PPO."""
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import stewart_env
+from stewart_env import PAPER_GAINS, StewartGainScheduleEnv, StewartPDEnv, action_to_gains, gains_to_action
+
+PAPER_ACTION = gains_to_action(*PAPER_GAINS)
+
+
+def test_action_mapping_round_trip_and_bounds():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, (50, 12))
+    kp, kd = action_to_gains(a)
+    assert kp.min() >= 1e4 and kp.max() <= 1e6 and kd.min() >= 1e3 and kd.max() <= 1e5
+    np.testing.assert_allclose(action_to_gains(-np.ones(12))[0], 1e4)
+    np.testing.assert_allclose(action_to_gains(np.ones(12))[1], 1e5)
+    np.testing.assert_allclose(gains_to_action(kp, kd), a, atol=1e-6)
+    with pytest.raises(ValueError, match=r"action\[3\]"):
+        action_to_gains(np.where(np.arange(12) == 3, np.nan, 0.0))
+
+
+@pytest.mark.parametrize("env_id", ["StewartPD-v0", "stewart_env:StewartPD-v0", "StewartGainSchedule-v0"])
+def test_registered_and_passes_gymnasium_check(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("cls", [StewartPDEnv, StewartGainScheduleEnv])
+def test_sb3_check_env_without_warnings(cls):
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check(cls(payload_range=(0.0, 100.0)), warn=True)
+
+
+def test_registration_inside_spawned_subprocesses():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = gym.vector.AsyncVectorEnv([lambda: gym.make("stewart_env:StewartPD-v0")] * 2, context="spawn")
+    obs, _ = venv.reset(seed=0)
+    _, rew, term, _, _ = venv.step(np.stack([PAPER_ACTION] * 2))
+    venv.close()
+    assert obs.shape == (2, 10) and np.all(term) and np.all(np.isfinite(rew))
+    sb = make_vec_env("stewart_env:StewartGainSchedule-v0", n_envs=2, vec_env_cls=SubprocVecEnv, vec_env_kwargs={"start_method": "spawn"})
+    sb.reset()
+    _, rew, _, _ = sb.step(np.stack([PAPER_ACTION] * 2))
+    sb.close()
+    assert np.all(np.isfinite(rew))
+
+
+def test_pd_step_reward_is_minus_cost_and_info():
+    env = StewartPDEnv()
+    obs, info = env.reset(seed=1)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    obs, reward, terminated, truncated, info = env.step(PAPER_ACTION)
+    assert isinstance(reward, float) and terminated and not truncated
+    assert reward == pytest.approx(-info["cost"]) and info["cost"] == pytest.approx(info["iae_term"] + info["time_term"])
+    assert info["failure"] is None and info["settled"] and 0.1 < info["settling_time"] < 0.5
+    np.testing.assert_allclose(info["kp"], PAPER_GAINS[0], rtol=1e-5)
+    for k in ("overshoot", "rise_time", "steady_state_error", "peak_force", "task_error_max", "task_error_rms"):
+        assert np.isfinite(info[k])
+
+
+def test_determinism_and_pickling():
+    a = StewartPDEnv(payload_range=(0.0, 200.0))
+    b = StewartPDEnv(payload_range=(0.0, 200.0))
+    oa, ia = a.reset(seed=42)
+    ob, ib = b.reset(seed=42)
+    np.testing.assert_array_equal(oa, ob)
+    assert ia["payload"] == ib["payload"]
+    act = np.linspace(-0.5, 0.9, 12).astype(np.float32)
+    ra = a.step(act)
+    c = pickle.loads(pickle.dumps(b))
+    rb, rc = b.step(act), c.step(act)
+    assert ra[1] == rb[1] == rc[1]
+    s1, s2 = StewartGainScheduleEnv(), StewartGainScheduleEnv()
+    s1.reset(seed=5)
+    s2.reset(seed=5)
+    s1.step(act)
+    s3 = pickle.loads(pickle.dumps(s1))
+    s2.step(act)
+    assert s1.step(act)[1] == s2.step(act)[1] == s3.step(act)[1]
+
+
+@pytest.mark.parametrize("mission", ["step", "circle"])
+def test_constant_schedule_reproduces_pd_cost(mission):
+    kw = dict(mission=mission, payload=50.0) if mission == "step" else dict(mission="circle", circle_period=1.0)
+    pd = StewartPDEnv(**kw)
+    pd.reset(seed=0)
+    r_pd = pd.step(PAPER_ACTION)[1]
+    env = StewartGainScheduleEnv(**kw)
+    obs, _ = env.reset(seed=0)
+    total, n = 0.0, 0
+    while True:
+        obs, r, term, trunc, info = env.step(PAPER_ACTION)
+        assert env.observation_space.contains(obs)
+        total += r
+        n += 1
+        if term or trunc:
+            break
+    assert trunc and not term and n == round(env.task.t_end / 0.01)
+    assert total == pytest.approx(r_pd, rel=1e-9)
+    assert info["cost"] == pytest.approx(-r_pd, rel=1e-12)
+
+
+def test_schedule_changes_the_outcome():
+    env = StewartGainScheduleEnv()
+    env.reset(seed=0)
+    hi, lo = np.ones(12, np.float32), PAPER_ACTION
+    total = 0.0
+    for k in range(100):
+        total += env.step(hi if k < 10 else lo)[1]
+    env2 = StewartGainScheduleEnv()
+    env2.reset(seed=0)
+    total2 = sum(env2.step(lo)[1] for _ in range(100))
+    assert total != total2
+
+
+def test_bad_actions():
+    env = StewartPDEnv()
+    env.reset(seed=0)
+    bad = np.zeros(12)
+    bad[7] = np.inf
+    with pytest.raises(ValueError, match=r"action\[7\]"):
+        env.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(11))
+    _, r, _, _, info = env.step(np.full(12, 3.0))
+    assert info["action_clipped"] and np.isfinite(r)
+    np.testing.assert_allclose(info["kp"], 1e6)
+
+
+def test_failed_episode_ends_with_finite_penalty():
+    # heaviest payload, lowest gains, a downward step close to the lower stroke: a leg bottoms out
+    env = StewartPDEnv(payload=500.0, step_amplitude=-0.3)
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(-np.ones(12, np.float32))
+    assert term and info["failure"].startswith("stroke") and np.isfinite(r) and np.all(np.isfinite(obs))
+    ok, ok_info = env.step(np.ones(12, np.float32))[1::3]  # the stiffest gains hold the step
+    assert ok_info["failure"] is None and r < ok
+    sched = StewartGainScheduleEnv(payload=500.0, step_amplitude=-0.3)
+    sched.reset(seed=0)
+    for _ in range(100):
+        obs, r, term, trunc, info = sched.step(-np.ones(12, np.float32))
+        assert np.isfinite(r) and np.all(np.isfinite(obs))
+        if term or trunc:
+            break
+    assert term and info["failure"].startswith("stroke")
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(payload=-1.0), "payload"),
+        (dict(payload_range=(100.0, 50.0)), "payload_range"),
+        (dict(mission="square"), "mission"),
+        (dict(step_amplitude=0.9), "step_amplitude"),
+        (dict(step_amplitude=-0.4), "stroke"),
+        (dict(dt=0.0), "dt"),
+        (dict(geometry="hexagon"), "geometry"),
+        (dict(cost_weights=(-1.0, 1.0)), "w1"),
+        (dict(render_mode="ascii"), "render_mode"),
+    ],
+)
+def test_bad_constructor_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        StewartPDEnv(**kwargs)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    action=st.lists(st.floats(-2.0, 2.0), min_size=12, max_size=12),
+    payload=st.floats(0.0, 500.0),
+    amplitude=st.floats(-0.3, 0.3).filter(lambda a: abs(a) > 1e-3),
+    direction=st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).filter(lambda d: max(map(abs, d)) > 1e-2),
+    gc=st.booleans(),
+    circle=st.booleans(),
+)
+def test_fuzz_observations_and_rewards_are_finite(action, payload, amplitude, direction, gc, circle):
+    kw = dict(payload=payload, gravity_compensation=gc)
+    kw.update(dict(mission="circle", circle_period=0.5) if circle else dict(step_amplitude=amplitude, step_direction=direction, horizon=0.3))
+    try:
+        env = StewartPDEnv(**kw)
+    except ValueError as e:  # a step target outside the stroke is refused up front
+        assert "stroke" in str(e)
+        return
+    obs, _ = env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(np.array(action, np.float32))
+    assert np.all(np.isfinite(obs)) and np.isfinite(r) and env.observation_space.contains(obs)
+    sched = StewartGainScheduleEnv(**kw, control_interval=0.05)
+    obs, _ = sched.reset(seed=0)
+    for _ in range(3):
+        obs, r, term, trunc, info = sched.step(np.array(action, np.float32))
+        assert np.all(np.isfinite(obs)) and np.isfinite(r) and sched.observation_space.contains(obs)
+        if term or trunc:
+            break
+
+
+def _same(a, b):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _same(a[k], b[k])
+    elif isinstance(a, np.ndarray) and a.dtype == object:
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _same(x, y) if isinstance(x, (dict, np.ndarray)) else (x == y or pytest.fail(f"{x!r} != {y!r}"))
+    else:
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_entry_point_equals_sync(mode):
+    n = 8
+    kw = dict(payload_range=(0.0, 200.0), gravity_compensation=True, horizon=0.5)
+    vec = gym.make_vec("StewartPD-v0", num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kw)
+    sync = gym.make_vec("StewartPD-v0", num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kw)
+    assert isinstance(vec.unwrapped, stewart_env.StewartPDVectorEnv)
+    ov, iv = vec.reset(seed=11)
+    os_, is_ = sync.reset(seed=11)
+    np.testing.assert_array_equal(ov, os_)
+    _same(iv, is_)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        act = rng.uniform(-1.1, 1.1, (n, 12)).astype(np.float32)
+        out_v, out_s = vec.step(act), sync.step(act)
+        for x, y in zip(out_v[:4], out_s[:4]):
+            np.testing.assert_array_equal(x, y)
+        _same(out_v[4], out_s[4])
+    vec.close()
+    sync.close()
+
+
+def test_rendering_and_animation(tmp_path):
+    env = gym.make("StewartPD-v0", render_mode="rgb_array")
+    assert env.metadata["render_fps"] > 0
+    env.reset(seed=0)
+    img0 = env.render()
+    env.step(PAPER_ACTION)
+    img1 = env.render()
+    assert img0.dtype == np.uint8 and img0.ndim == 3 and img0.shape[2] == 3
+    assert img0.shape == img1.shape and not np.array_equal(img0, img1)
+    from stewart_env.rendering import save_animation
+
+    m = stewart_env.StewartModel.table1()
+    tr = stewart_env.simulate(m, *PAPER_GAINS, stewart_env.missions.leg_step(m, 0.1), t_end=0.2, sample_dt=0.02)
+    path = save_animation(m, tr, str(tmp_path / "step.gif"), max_frames=5)
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert im.n_frames == 5
+    sched = StewartGainScheduleEnv(render_mode="rgb_array")
+    sched.reset(seed=0)
+    sched.step(PAPER_ACTION)
+    assert sched.render().shape == img0.shape
+
+
+@pytest.mark.parametrize("cls", [StewartPDEnv, StewartGainScheduleEnv])
+def test_ppo_runs_a_few_hundred_steps(cls):
+    from stable_baselines3 import PPO
+
+    env = cls() if cls is StewartPDEnv else cls(control_interval=0.05)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu", verbose=0)
+    model.learn(total_timesteps=256)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(action.astype(np.float32)) or np.all(np.abs(action) <= 1.0 + 1e-6)
