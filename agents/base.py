@@ -1,0 +1,182 @@
+"""What every tuner shares: the result record, the run state, checkpoints and the history log."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from stewart_env.gains import action_to_gains
+
+from .evaluator import Evaluator
+
+__all__ = ["TuneResult", "RunState", "Tuner", "atomic_write", "atomic_json"]
+
+
+def atomic_write(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp.{os.getpid()}"
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_json(path: str, obj: Any) -> None:
+    atomic_write(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+@dataclass
+class TuneResult:
+    """A tuner's answer: its best gains, their cost, and how it got there."""
+
+    agent: str
+    seed: int
+    budget: int
+    episodes_used: int
+    kp: list[float]
+    kd: list[float]
+    cost: float
+    wall_time_s: float
+    history: list[dict]
+    env_id: str = "StewartPD-v0"
+    env_kwargs: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class RunState:
+    """The part of a run that a checkpoint must restore for an exact resume."""
+
+    episodes: int = 0
+    best_cost: float = float("inf")
+    best_action: np.ndarray | None = None
+    best_info: dict | None = None
+    history: list[dict] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    algo: Any = None  # the algorithm's own state (population, RNG, CMA object, ...)
+    done: bool = False
+
+    def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float) -> None:
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost = float(costs[i])
+            self.best_action = np.asarray(actions[i], dtype=float).copy()
+            self.best_info = infos[i]
+        self.episodes += len(costs)
+        self.history.append(
+            {"episodes": self.episodes, "best_cost": self.best_cost, "batch_mean_cost": float(np.mean(costs)), "wall_time_s": wall}
+        )
+
+
+class Tuner:
+    """Base class. Subclasses implement :meth:`init_state` and :meth:`iterate` (one generation or
+    update), each pure in ``state.algo`` and the evaluator, so that a run is a loop that can stop
+    after any iteration, checkpoint, and resume to exactly the same numbers."""
+
+    name = "tuner"
+    env_id = "StewartPD-v0"
+    defaults: dict = {}
+
+    def __init__(self, **config: Any):
+        unknown = set(config) - set(self.defaults)
+        if unknown:
+            raise ValueError(f"{self.name}: unknown options {sorted(unknown)}; valid: {sorted(self.defaults)}")
+        self.config = {**self.defaults, **config}
+
+    # --- to implement
+    def init_state(self, seed: int, budget: int) -> Any:
+        raise NotImplementedError
+
+    def iterate(self, state: RunState, evaluator: Evaluator, budget: int) -> None:
+        """Spend some episodes (at most ``budget - state.episodes``) and update ``state``."""
+        raise NotImplementedError
+
+    def finalize(self, state: RunState, evaluator: Evaluator, budget: int) -> None:
+        """Optional last step (e.g. scoring a final policy); default nothing."""
+
+    # --- the loop
+    def run(
+        self,
+        budget: int,
+        seed: int,
+        *,
+        env_kwargs: dict | None = None,
+        backend: str = "local",
+        address: str | None = None,
+        checkpoint: str | None = None,
+        resume: bool = False,
+        on_iteration: Callable[[RunState], None] | None = None,
+        stop_after: int | None = None,
+    ) -> TuneResult:
+        """Tune within ``budget`` episodes. With ``checkpoint`` a state file is written after every
+        iteration; ``resume`` continues from it (a larger budget continues the same run).
+        ``stop_after`` (iterations) interrupts the run on purpose, for tests."""
+        budget = int(budget)
+        if budget < 1:
+            raise ValueError(f"budget must be >= 1 episode, got {budget}")
+        evaluator = Evaluator(self.env_id, env_kwargs, seed=seed, backend=backend, address=address)
+        state = None
+        if resume and checkpoint and os.path.exists(checkpoint):
+            with open(checkpoint, "rb") as f:
+                saved = pickle.load(f)
+            if saved["agent"] != self.name or saved["seed"] != seed or saved["env_kwargs"] != evaluator.env_kwargs:
+                raise ValueError(f"checkpoint {checkpoint} belongs to another run ({saved['agent']}, seed {saved['seed']})")
+            state = saved["state"]
+            evaluator.episodes = state.episodes
+            state.done = False
+        if state is None:
+            state = RunState(algo=self.init_state(seed, budget))
+        t0 = time.perf_counter() - state.wall_time_s
+        n_iter = 0
+        while state.episodes < budget and not state.done:
+            self.iterate(state, evaluator, budget)
+            state.wall_time_s = time.perf_counter() - t0
+            if state.history:
+                state.history[-1]["wall_time_s"] = state.wall_time_s
+            if checkpoint:
+                self.save(checkpoint, state, seed, evaluator)
+            if on_iteration:
+                on_iteration(state)
+            n_iter += 1
+            if stop_after is not None and n_iter >= stop_after:
+                break
+        if state.episodes >= budget or state.done:
+            self.finalize(state, evaluator, budget)
+            state.wall_time_s = time.perf_counter() - t0
+        return self.result(state, seed, budget, evaluator)
+
+    def save(self, path: str, state: RunState, seed: int, evaluator: Evaluator) -> None:
+        payload = {"agent": self.name, "seed": seed, "env_kwargs": evaluator.env_kwargs, "config": self.config, "state": state}
+        atomic_write(path, pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def result(self, state: RunState, seed: int, budget: int, evaluator: Evaluator) -> TuneResult:
+        if state.best_action is None:
+            raise RuntimeError(f"{self.name}: no episode was evaluated")
+        kp, kd = action_to_gains(np.clip(state.best_action, -1, 1))
+        return TuneResult(
+            agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,
+            kp=[float(v) for v in kp], kd=[float(v) for v in kd], cost=float(state.best_cost),
+            wall_time_s=float(state.wall_time_s), history=list(state.history), env_id=self.env_id,
+            env_kwargs=evaluator.env_kwargs, config=dict(self.config),
+            extra={"best_info": state.best_info, "best_action": state.best_action.tolist()},
+        )  # fmt: skip

@@ -1,0 +1,148 @@
+"""Episode evaluation for the tuners: batches of actions through the vectorised environment.
+
+Every batch is evaluated by ``StewartPDVectorEnv`` (one ``simulate_batch`` call on both cores),
+locally or in Ray tasks. Episode ``n`` of a run always resets its environment with seed
+``seed_base + n``, so the numbers depend only on the run's seed and the order of episodes, not
+on the backend, the batch split or the number of workers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["Evaluator", "episode_seed_base"]
+
+# cache of vector environments per (worker process, config, size)
+_VENVS: dict[tuple, Any] = {}
+
+
+def episode_seed_base(seed: int) -> int:
+    """The reset seed of a run's first episode (episode n uses base + n)."""
+    return int(np.random.SeedSequence([int(seed), 0x5EED]).generate_state(1)[0])
+
+
+def _venv(env_id: str, env_kwargs: tuple, n: int):
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    import stewart_env  # noqa: F401  (registers the environments)
+
+    key = (env_id, env_kwargs, n)
+    if key not in _VENVS:
+        _VENVS[key] = gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **dict(env_kwargs)
+        )
+    return _VENVS[key]
+
+
+def evaluate_chunk(env_id: str, env_kwargs: tuple, actions: np.ndarray, first_seed: int) -> tuple[np.ndarray, list[dict]]:
+    """Costs and per-episode infos of ``actions`` (n, 12); episode i resets with ``first_seed + i``."""
+    n = actions.shape[0]
+    venv = _venv(env_id, env_kwargs, n)
+    venv.reset(seed=int(first_seed))
+    _, rewards, _, _, infos = venv.step(actions.astype(np.float32))
+    fin = infos["final_info"]
+    keys = [k for k in fin if not k.startswith("_")]
+    per = [{k: _py(fin[k][i]) for k in keys} for i in range(n)]
+    return -np.asarray(rewards, dtype=float), per
+
+
+def _py(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _freeze(d: dict | None) -> tuple:
+    def f(v):
+        if isinstance(v, (list, tuple, np.ndarray)):
+            return tuple(f(x) for x in v)
+        if isinstance(v, dict):
+            return tuple(sorted((k, f(x)) for k, x in v.items()))
+        return v
+
+    return tuple(sorted((k, f(v)) for k, v in (d or {}).items()))
+
+
+class Evaluator:
+    """Evaluates batches of StewartPD-v0 actions and counts the episodes used.
+
+    ``backend="local"`` runs in this process (both cores through numba threads);
+    ``backend="ray"`` splits each batch over ``num_workers`` Ray tasks (``address`` of a running
+    cluster, or a local instance started on demand).
+    """
+
+    def __init__(
+        self,
+        env_id: str = "StewartPD-v0",
+        env_kwargs: dict | None = None,
+        *,
+        seed: int = 0,
+        backend: str = "local",
+        address: str | None = None,
+        num_workers: int | None = None,
+    ):
+        if backend not in ("local", "ray"):
+            raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+        self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
+        self._frozen = _freeze(self.env_kwargs)
+        self.seed = int(seed)
+        self.seed_base = episode_seed_base(seed)
+        self.backend = backend
+        self.address = address
+        self.num_workers = num_workers
+        self.episodes = 0
+        self._remote = None
+        # validate the configuration once, here, with a clear error
+        import gymnasium as gym
+
+        import stewart_env  # noqa: F401
+
+        gym.make(env_id, **self.env_kwargs).close()
+
+    def _ray(self):
+        if self._remote is None:
+            try:
+                import ray
+            except ImportError as e:  # pragma: no cover - depends on the extra
+                raise ImportError("backend='ray' needs the 'distributed' extra: pip install 'stewart-gym[distributed]'") from e
+            if not ray.is_initialized():
+                if self.address:
+                    ray.init(address=self.address, ignore_reinit_error=True, log_to_driver=False)
+                else:
+                    ray.init(num_cpus=self.num_workers or 2, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
+            self._remote = ray.remote(evaluate_chunk)
+        return self._remote
+
+    def evaluate(self, actions: Sequence[Sequence[float]] | np.ndarray) -> tuple[np.ndarray, list[dict]]:
+        """Costs (n,) and infos of a batch of actions (n, 12), as episodes ``episodes..episodes+n-1``."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim != 2 or actions.shape[1] != 12:
+            raise ValueError(f"actions must have shape (n, 12), got {actions.shape}")
+        n = actions.shape[0]
+        first = self.seed_base + self.episodes
+        if self.backend == "local":
+            costs, infos = evaluate_chunk(self.env_id, self._frozen, actions, first)
+        else:
+            import ray
+
+            remote = self._ray()
+            w = max(1, min(n, self.num_workers or int(ray.available_resources().get("CPU", 2))))
+            size = math.ceil(n / w)
+            refs = [remote.remote(self.env_id, self._frozen, actions[s : s + size], first + s) for s in range(0, n, size)]
+            parts = ray.get(refs)
+            costs = np.concatenate([p[0] for p in parts])
+            infos = [i for p in parts for i in p[1]]
+        self.episodes += n
+        return costs, infos
+
+    def __getstate__(self):  # the Ray handle does not travel with checkpoints
+        d = dict(self.__dict__)
+        d["_remote"] = None
+        return d

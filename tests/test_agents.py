@@ -1,0 +1,189 @@
+"""Baselines: GA operators, search quality against random search, determinism, resume, CLI, Ray."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from agents import make_tuner, run_agent
+from agents.ga import crossover, decode, encode, mutate, select
+from stewart_env.gains import KD_BOUNDS, KP_BOUNDS
+
+
+def test_ga_encode_decode():
+    rng = np.random.default_rng(0)
+    for decoding in ("linear", "log"):
+        c = rng.integers(0, 2, (50, 120), dtype=np.int8)
+        g = decode(c, 10, decoding)
+        assert g[:, :6].min() >= KP_BOUNDS[0] and g[:, :6].max() <= KP_BOUNDS[1]
+        assert g[:, 6:].min() >= KD_BOUNDS[0] and g[:, 6:].max() <= KD_BOUNDS[1]
+        np.testing.assert_array_equal(encode(g, 10, decoding), c)
+    zeros, ones = np.zeros((1, 120), np.int8), np.ones((1, 120), np.int8)
+    np.testing.assert_allclose(decode(zeros, 10)[0], [1e4] * 6 + [1e3] * 6)
+    np.testing.assert_allclose(decode(ones, 10)[0], [1e6] * 6 + [1e5] * 6)
+    # linear decoding: one step of the last bit is (hi - lo) / 1023
+    one = zeros.copy()
+    one[0, 9] = 1
+    assert decode(one, 10)[0, 0] - 1e4 == pytest.approx((1e6 - 1e4) / 1023)
+
+
+def test_ga_mutation_statistics():
+    rng = np.random.default_rng(1)
+    pop = rng.integers(0, 2, (20000, 120), dtype=np.int8)
+    m = mutate(pop, rng, 0.10, "chromosome")
+    flips = (m != pop).sum(axis=1)
+    assert set(np.unique(flips)) <= {0, 1}
+    frac = flips.mean()
+    assert abs(frac - 0.10) < 4 * np.sqrt(0.1 * 0.9 / 20000)
+    mb = mutate(pop, rng, 0.01, "bit")
+    rate = (mb != pop).mean()
+    assert abs(rate - 0.01) < 4 * np.sqrt(0.01 * 0.99 / pop.size)
+
+
+def test_ga_selection_and_crossover():
+    rng = np.random.default_rng(2)
+    costs = np.array([1.0, 2.0, 4.0, 8.0])
+    picks = select(costs, 40000, rng, "roulette")
+    freq = np.bincount(picks, minlength=4) / 40000
+    fit = 1 / costs
+    np.testing.assert_allclose(freq, fit / fit.sum(), atol=0.01)
+    a = np.zeros((2, 20), np.int8)
+    a[1] = 1
+    kids = crossover(a, rng, 1.0, "single_point")
+    assert np.all(kids.sum(axis=0) == 1)  # each locus kept from exactly one parent
+    assert 0 < kids[0].sum() < 20 and np.all(np.diff(kids[0]) >= 0)  # one cut
+
+
+def test_ga_is_elitist_and_keeps_population_size():
+    res = make_tuner("ga", {"population": 20}).run(120, seed=3)
+    best = [h["best_cost"] for h in res.history]
+    assert all(b2 <= b1 for b1, b2 in zip(best, best[1:]))
+    assert [h["episodes"] for h in res.history] == [20, 40, 60, 80, 100, 120]
+    assert res.episodes_used == 120 and res.cost == best[-1]
+
+
+@pytest.mark.parametrize("agent", ["ga", "cmaes"])
+def test_beats_random_search_on_small_budget(agent):
+    budget = 300
+    r = make_tuner("random").run(budget, seed=0)
+    a = make_tuner(agent).run(budget, seed=0)
+    assert a.cost < r.cost
+    assert a.episodes_used <= budget
+
+
+def test_fixed_entries_and_model_based():
+    model = make_tuner("model").run(1, seed=0)
+    mid = make_tuner("midrange").run(1, seed=0)
+    paper = make_tuner("paper").run(1, seed=0)
+    assert model.episodes_used == mid.episodes_used == paper.episodes_used == 1
+    np.testing.assert_allclose(paper.kp, [9.623e5, 8.055e5, 7.939e5, 6.487e5, 7.755e5, 3.323e5], rtol=1e-5)
+    assert model.cost < mid.cost  # the model's own numbers beat the centre of the box
+
+
+@pytest.mark.parametrize("agent", ["ga", "cmaes", "random"])
+def test_same_seed_same_result(agent):
+    a = make_tuner(agent).run(150, seed=7)
+    b = make_tuner(agent).run(150, seed=7)
+    c = make_tuner(agent).run(150, seed=8)
+    assert a.kp == b.kp and a.cost == b.cost
+    assert [h["best_cost"] for h in a.history] == [h["best_cost"] for h in b.history]
+    assert a.kp != c.kp
+
+
+def _numbers(res):
+    return res.kp, res.kd, res.cost, res.episodes_used, [(h["episodes"], h["best_cost"]) for h in res.history]
+
+
+@pytest.mark.parametrize("agent, budget, cfg", [("ga", 400, {}), ("cmaes", 110, {}), ("ppo", 385, {"overrides": {"n_steps": 16, "n_epochs": 2}})])
+def test_resume_equals_uninterrupted(tmp_path, agent, budget, cfg):
+    full = make_tuner(agent, cfg).run(budget, seed=5)
+    ck = str(tmp_path / "ck.pkl")
+    part = make_tuner(agent, cfg).run(budget, seed=5, checkpoint=ck, stop_after=2)
+    assert part.episodes_used < full.episodes_used
+    resumed = make_tuner(agent, cfg).run(budget, seed=5, checkpoint=ck, resume=True)
+    assert _numbers(resumed) == _numbers(full)
+
+
+def test_resume_with_larger_budget(tmp_path):
+    ck = str(tmp_path / "ck.pkl")
+    make_tuner("ga").run(200, seed=9, checkpoint=ck)
+    longer = make_tuner("ga").run(400, seed=9, checkpoint=ck, resume=True)
+    assert _numbers(longer) == _numbers(make_tuner("ga").run(400, seed=9))
+
+
+def test_ppo_improves_on_its_first_episodes():
+    res = make_tuner("ppo", {"overrides": {"n_epochs": 10}}).run(1500, seed=0)
+    first, last = res.history[0]["batch_mean_cost"], res.history[-2]["batch_mean_cost"]
+    assert last < first
+    assert res.cost < first
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(ValueError, match="unknown options"):
+        make_tuner("ga", {"populaton": 10})
+    with pytest.raises(ValueError, match="unknown agent"):
+        make_tuner("hill-climb")
+    with pytest.raises(ValueError, match="budget"):
+        make_tuner("ga").run(0, seed=0)
+
+
+REQUIRED = ("agent", "seed", "budget", "episodes_used", "kp", "kd", "cost", "wall_time_s", "history")
+
+
+@pytest.mark.parametrize(
+    "agent, budget, extra",
+    [
+        ("ga", 40, ["--config", "GA"]),
+        ("cmaes", 30, []),
+        ("random", 30, []),
+        ("model", 1, []),
+        ("paper", 1, []),
+        ("midrange", 1, []),
+        ("ppo", 70, ["--config", "PPO"]),
+        ("ppo-schedule", 4, ["--config", "PPO", "--env-kwargs", '{"control_interval": 0.05}']),
+    ],
+)
+def test_cli_end_to_end(tmp_path, agent, budget, extra):
+    ga_cfg = tmp_path / "ga.toml"
+    ga_cfg.write_text("population = 20\nbits = 8\n")
+    ppo_cfg = tmp_path / "ppo.yml"
+    ppo_cfg.write_text(
+        "StewartPD-v0:\n  policy: 'MlpPolicy'\n  n_envs: 2\n  n_steps: 16\n  batch_size: 16\n  n_epochs: 1\n"
+        "StewartGainSchedule-v0:\n  policy: 'MlpPolicy'\n  n_envs: 2\n  n_steps: 20\n  batch_size: 20\n  n_epochs: 1\n"
+    )
+    extra = [{"GA": str(ga_cfg), "PPO": str(ppo_cfg)}.get(x, x) for x in extra]
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "agents", agent, "--budget", str(budget), "--seed", "1", "--out", str(out), "--no-progress", *extra]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    data = json.loads((out / "result.json").read_text())
+    for k in REQUIRED:
+        assert k in data
+    assert data["agent"] == agent and data["seed"] == 1 and data["budget"] == budget
+    assert len(data["kp"]) == len(data["kd"]) == 6 and np.isfinite(data["cost"])
+    assert 0 < data["episodes_used"] <= budget + (1 if agent == "ppo" else 0)
+    lines = (out / "history.jsonl").read_text().splitlines()
+    assert len(lines) == len(data["history"]) or agent in ("ppo", "ppo-schedule")
+    if agent.startswith("ppo"):
+        assert (out / "policy.zip").exists()
+    # resume of a finished run returns the same numbers
+    p2 = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert p2.returncode == 0, p2.stderr
+    again = json.loads((out / "result.json").read_text())
+    assert again["kp"] == data["kp"] and again["cost"] == data["cost"]
+
+
+def test_cli_reports_bad_arguments(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "agents", "ga", "--budget", "10", "--out", str(tmp_path), "--env-kwargs", '{"payload": -5}'], capture_output=True, text=True)
+    assert p.returncode == 2 and "payload" in p.stderr
+
+
+def test_ray_backend_gives_the_same_numbers(tmp_path):
+    pytest.importorskip("ray", reason="the 'distributed' extra is not installed")
+    local = run_agent("ga", 60, 4, str(tmp_path / "local"), config={"population": 20}, env_kwargs={"payload_range": [0.0, 100.0]}, progress=False)
+    remote = run_agent("ga", 60, 4, str(tmp_path / "ray"), config={"population": 20}, env_kwargs={"payload_range": [0.0, 100.0]}, backend="ray", progress=False)
+    assert local["kp"] == remote["kp"] and local["cost"] == remote["cost"]
+    assert [h["best_cost"] for h in local["history"]] == [h["best_cost"] for h in remote["history"]]
