@@ -97,9 +97,13 @@ def test_determinism_and_pickling():
     assert s1.step(act)[1] == s2.step(act)[1] == s3.step(act)[1]
 
 
-@pytest.mark.parametrize("mission", ["step", "circle"])
+@pytest.mark.parametrize("mission", ["step", "pose_step", "circle"])
 def test_constant_schedule_reproduces_pd_cost(mission):
-    kw = dict(mission=mission, payload=50.0) if mission == "step" else dict(mission="circle", circle_period=1.0)
+    kw = {
+        "step": dict(mission="step", payload=50.0),
+        "pose_step": dict(mission="pose_step", step_target=[0.0, 0.0, 1.02, 0.0, 0.05, 0.0]),
+        "circle": dict(mission="circle", circle_period=1.0),
+    }[mission]
     pd = StewartPDEnv(**kw)
     pd.reset(seed=0)
     r_pd = pd.step(PAPER_ACTION)[1]
@@ -173,6 +177,8 @@ def test_failed_episode_ends_with_finite_penalty():
         (dict(step_amplitude=-0.4), "stroke"),
         (dict(dt=0.0), "dt"),
         (dict(geometry="hexagon"), "geometry"),
+        (dict(mission="pose_step"), "step_target"),
+        (dict(mission="pose_step", step_target=[0, 0, 2.0, 0, 0, 0]), "stroke"),
         (dict(cost_weights=(-1.0, 1.0)), "w1"),
         (dict(render_mode="ascii"), "render_mode"),
     ],

@@ -130,7 +130,7 @@ class StewartGainScheduleEnv(gym.Env):
                 task_error_rms=float(m["task_error_rms"]), failure=traj.failure, payload=self._payload,
             )  # fmt: skip
         else:
-            total = self.task.cost_weights.w1 * r.iae / (1.0 if self.task.mission == "step" else self.task.scale)
+            total = self.task.cost_weights.w1 * r.iae / (1.0 if self.task.is_step else self.task.scale)
         reward = -(total - self._cost_so_far)
         self._cost_so_far = total
         terminated = bool(r.failed)

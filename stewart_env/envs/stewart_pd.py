@@ -73,8 +73,9 @@ class StewartPDEnv(gym.Env):
 
     ## Arguments
     ``payload`` (kg, default 0), ``payload_range`` ((low, high) kg or None), ``mission``
-    (``"step"`` or ``"circle"``), ``step_amplitude`` (m, default 0.1), ``step_direction`` (6
-    numbers, default all legs), ``circle_radius`` (0.01 m), ``circle_period`` (4 s),
+    (``"step"``: all legs stepped; ``"pose_step"``: a step of the platform pose to
+    ``step_target``; ``"circle"``), ``step_amplitude`` (m, default 0.1), ``step_direction`` (6
+    numbers, default all legs), ``step_target`` (a pose, for ``"pose_step"``), ``circle_radius`` (0.01 m), ``circle_period`` (4 s),
     ``cost_weights`` ((w1, w2) or :class:`~stewart_env.cost.CostWeights`), ``horizon`` (s;
     default 1 s for the step, the period for the circle), ``dt`` (integration step, default 1 ms),
     ``geometry`` (``"table1"`` or ``"table1-literal"``), ``gravity_compensation`` (bool),

@@ -30,6 +30,7 @@ class TaskConfig:
     mission: str = "step"
     step_amplitude: float = 0.1
     step_direction: tuple[float, ...] | None = None
+    step_target: tuple[float, ...] | None = None
     circle_radius: float = 0.01
     circle_period: float = 4.0
     cost_weights: CostWeights = PAPER_WEIGHTS
@@ -72,8 +73,12 @@ class TaskConfig:
             finite("payload_range[1]", lo_hi[1], 0.0, MAX_PAYLOAD)
             if lo_hi[0] > lo_hi[1]:
                 raise ValueError(f"payload_range must have low <= high, got {self.payload_range!r}")
-        if self.mission not in ("step", "circle"):
-            raise ValueError(f"mission must be 'step' or 'circle', got {self.mission!r}")
+        if self.mission not in ("step", "pose_step", "circle"):
+            raise ValueError(f"mission must be 'step', 'pose_step' or 'circle', got {self.mission!r}")
+        if self.mission == "pose_step":
+            t = np.asarray(self.step_target if self.step_target is not None else (), float)
+            if t.shape != (6,) or not np.all(np.isfinite(t)):
+                raise ValueError(f"mission 'pose_step' needs step_target, a finite pose [x, y, z, phi, theta, psi]; got {self.step_target!r}")
         finite("step_amplitude", self.step_amplitude, -MAX_AMPLITUDE, MAX_AMPLITUDE)
         if self.step_amplitude == 0:
             raise ValueError("step_amplitude must be non-zero")
@@ -90,14 +95,21 @@ class TaskConfig:
         if self.geometry not in GEOMETRIES:
             raise ValueError(f"geometry must be one of {sorted(GEOMETRIES)}, got {self.geometry!r}")
         # the step target must lie inside the stroke (raises with the lengths otherwise)
-        self.make_mission(StewartModel.table1(geometry=self.geometry))
+        m = StewartModel.table1(geometry=self.geometry)
+        mis = self.make_mission(m)
+        if self.mission == "pose_step":
+            L = m.inverse_kinematics(np.asarray(self.step_target, float))
+            if not m.in_stroke(np.asarray(self.step_target, float)):
+                raise ValueError(f"step_target {list(self.step_target)} puts leg lengths {np.round(L, 4).tolist()} outside the stroke {m.stroke}")
+            if mis.step_size(m)[0] < 1e-6:
+                raise ValueError("step_target must differ from the home pose")
 
     # ------------------------------------------------------------------
     @property
     def t_end(self) -> float:
         if self.horizon is not None:
             return float(self.horizon)
-        return 1.0 if self.mission == "step" else float(self.circle_period)
+        return float(self.circle_period) if self.mission == "circle" else 1.0
 
     def sample_payload(self, rng: np.random.Generator) -> float:
         if self.payload_range is None:
@@ -111,17 +123,28 @@ class TaskConfig:
     def make_mission(self, model: StewartModel) -> missions.Mission:
         if self.mission == "step":
             return missions.leg_step(model, self.step_amplitude, self.step_direction)
+        if self.mission == "pose_step":
+            return missions.step(self.step_target)
         return missions.circle(period=self.circle_period, radius=self.circle_radius)
 
     @property
+    def is_step(self) -> bool:
+        return self.mission in ("step", "pose_step")
+
+    @property
     def scale(self) -> float:
-        """Normalising size of the leg errors: the step amplitude, or the circle radius."""
-        return abs(self.step_amplitude) if self.mission == "step" else self.circle_radius
+        """Normalising size of the leg errors: the step size (largest leg step), or the circle radius."""
+        if self.mission == "step":
+            return abs(self.step_amplitude)
+        if self.mission == "pose_step":
+            m = StewartModel.table1(geometry=self.geometry)
+            return self.make_mission(m).step_size(m)[0]
+        return self.circle_radius
 
     def cost(self, metrics: dict, failure: str | None, model: StewartModel) -> dict[str, float]:
         """Eq. 16 for a step; for the circle ``w1 * sum_i int |e_i| / radius dt``."""
         span = model.stroke[1] - model.stroke[0]
-        if self.mission == "step":
+        if self.is_step:
             return cost_terms(metrics, failure, self.t_end, span, self.cost_weights)
         m = dict(metrics, step_size=self.scale)
         if failure is not None:
@@ -140,6 +163,12 @@ def task_features(cfg: TaskConfig, payload: float) -> np.ndarray:
         f[2] = cfg.step_amplitude / MAX_AMPLITUDE
         d = np.ones(6) if cfg.step_direction is None else np.asarray(cfg.step_direction, float)
         f[3:9] = d / np.abs(d).max()
+    elif cfg.mission == "pose_step":
+        m = StewartModel.table1(geometry=cfg.geometry)
+        A, d = cfg.make_mission(m).step_size(m)
+        f[1] = -1.0
+        f[2] = min(A / MAX_AMPLITUDE, 1.0)
+        f[3:9] = d / A
     else:
         f[1] = 1.0
         f[2] = cfg.circle_radius / MAX_AMPLITUDE
