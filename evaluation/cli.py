@@ -1,0 +1,45 @@
+"""``python -m evaluation [run] --profile quick|paper|FILE`` and ``python -m evaluation paper-figures``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "paper-figures":
+        from .reproduction import main as repro
+
+        return repro(argv[1:])
+    if argv and argv[0] == "run":
+        argv = argv[1:]
+    ap = argparse.ArgumentParser(prog="python -m evaluation", description="Run a leaderboard profile and write results/leaderboard.{md,json,csv} and figures.")
+    ap.add_argument("--profile", default="quick", help="profile name (quick, paper) or a TOML file")
+    ap.add_argument("--out", default="results", help="output directory (default: results)")
+    ap.add_argument("--backend", choices=("local", "ray"), default="local")
+    ap.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    ap.add_argument("--workers", type=int, help="local processes or Ray CPUs (default: the profile's)")
+    ap.add_argument("--budget", type=int, help="override the profile's budget")
+    ap.add_argument("--seeds", type=int, nargs="+", help="override the profile's seeds")
+    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-figures", action="store_true")
+    a = ap.parse_args(argv)
+    from .harness import load_profile, run_profile
+
+    try:
+        prof = load_profile(a.profile)
+        if a.budget is not None:
+            prof.budget = a.budget
+            prof.name = f"{prof.name}-b{a.budget}"
+        if a.seeds is not None:
+            prof.seeds = a.seeds
+        board = run_profile(prof, a.out, backend=a.backend, address=a.address, workers=a.workers, progress=not a.no_progress, figures=not a.no_figures)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    from .harness import leaderboard_markdown
+
+    print(leaderboard_markdown(board).split("\n## ")[0])
+    print(f"wrote {a.out}/leaderboard.md, leaderboard.json, leaderboard.csv and {a.out}/figures/")
+    return 0

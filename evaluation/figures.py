@@ -1,0 +1,139 @@
+"""Figures of the leaderboard: sample efficiency, per-mission scores, the paper's Figs. 8-11."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["leaderboard_figures", "circle_figures", "best_learner_gains"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def best_learner_gains(board: dict) -> tuple[str, int, np.ndarray, np.ndarray] | None:
+    """(entry, seed, kp, kd) of the best fixed-gain learner run on the held-out missions."""
+    learners = [e["entry"] for e in board["entries"] if e["kind"] == "learner" and e["entry"] != "ppo-schedule"]
+    if not learners:
+        return None
+    top = learners[0]
+    rows = [r for r in board["runs"] if r["entry"] == top and "training" not in r["mission"]]
+    by_seed: dict[int, list[float]] = {}
+    for r in rows:
+        by_seed.setdefault(r["seed"], []).append(r["normalised_cost"])
+    seed = min(by_seed, key=lambda s: (np.mean(by_seed[s]), s))
+    r = next(r for r in board["runs"] if r["entry"] == top and r["seed"] == seed)
+    return top, seed, np.array(r["kp"]), np.array(r["kd"])
+
+
+def circle_figures(entries: list[tuple[str, np.ndarray, np.ndarray]], out: str, *, payload: float = 0.0, gravity_compensation: bool = False, tag: str = "") -> dict:
+    """Figs. 8-10 of the paper on the circle (eq. 17) for each (label, kp, kd); returns the max errors."""
+    from stewart_env import StewartModel, missions, simulate
+
+    plt = _plt()
+    model = StewartModel.table1(payload=payload)
+    mis = missions.circle()
+    trs = {lab: simulate(model, kp, kd, mis, t_end=4.0, sample_dt=0.005, gravity_compensation=gravity_compensation) for lab, kp, kd in entries}
+    os.makedirs(out, exist_ok=True)
+    n = len(entries)
+    fig, ax = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    for k, (lab, tr) in enumerate(trs.items()):
+        ax[0, k].plot(tr.t, tr.L_ref, "k--", lw=0.8)
+        ax[0, k].plot(tr.t, tr.L, lw=1)
+        ax[0, k].set(title=f"Fig. 8: leg lengths, {lab}", xlabel="t (s)", ylabel="L (m)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, f"fig8_leg_lengths{tag}.png"), dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    for k, (lab, tr) in enumerate(trs.items()):
+        ax[0, k].plot(tr.t, tr.F / 1e3, lw=1)
+        ax[0, k].set(title=f"Fig. 9: actuator forces, {lab}", xlabel="t (s)", ylabel="F (kN)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, f"fig9_forces{tag}.png"), dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    errs = {}
+    for k, (lab, tr) in enumerate(trs.items()):
+        e = tr.task_error[:, :3]
+        for c, name in enumerate("xyz"):
+            ax[0, k].plot(tr.t, 1e3 * e[:, c], lw=1, label=name)
+        ax[0, k].set(title=f"Fig. 10: task-space error, {lab}", xlabel="t (s)", ylabel="error (mm)")
+        ax[0, k].legend()
+        errs[lab] = {"max_position_error_m": float(np.abs(e).max()), "max_xy_error_m": float(np.abs(e[:, :2]).max())}
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, f"fig10_track_error{tag}.png"), dpi=110)
+    plt.close(fig)
+    return errs
+
+
+def leaderboard_figures(board: dict, out: str) -> None:
+    plt = _plt()
+    os.makedirs(out, exist_ok=True)
+    # sample efficiency
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for e in board["entries"]:
+        c = e.get("curve")
+        if not c or not c["episodes"]:
+            continue
+        x = np.array(c["episodes"])
+        ax.plot(x, c["iqm"], label=e["entry"])
+        ax.fill_between(x, c["ci_low"], c["ci_high"], alpha=0.2)
+    for e in board["entries"]:
+        if e["kind"] == "fixed":
+            ax.axhline(e["training_cost"]["iqm"]["value"], ls=":", lw=1, color="0.4")
+            ax.text(ax.get_xlim()[1] if ax.lines else 1, e["training_cost"]["iqm"]["value"], f" {e['entry']}", fontsize=7, va="center")
+    ax.set(xlabel="episodes", ylabel="best cost so far (IQM over seeds, 95 % CI)", title="Sample efficiency on the training task", yscale="log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "sample_efficiency.png"), dpi=110)
+    plt.close(fig)
+    # per-mission normalised scores
+    names = [m["name"] for m in board["missions"]]
+    fig, ax = plt.subplots(figsize=(9, 0.38 * len(names) + 1.5))
+    y = np.arange(len(names))
+    for k, e in enumerate(board["entries"]):
+        vals = [e["per_mission"][n]["normalised_cost"] for n in names]
+        ax.scatter(vals, y + 0.08 * (k - len(board["entries"]) / 2), s=18, label=e["entry"])
+    ax.axvline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set(xscale="log", xlabel=f"median cost / cost of the {board['profile']['reference']} gains (lower is better)", title="Per-mission comparison")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "missions.png"), dpi=110)
+    plt.close(fig)
+    # the paper's figures for the best entries
+    from stewart_env import PAPER_GAINS
+
+    entries = [("paper gains", *PAPER_GAINS)]
+    best = best_learner_gains(board)
+    if best is not None:
+        entries.append((f"{best[0]} seed {best[1]}", best[2], best[3]))
+    circle_figures(entries, out)
+    # Fig. 11: tracking accuracy against payload
+    pay = [("circle (eq. 17)", 0), ("circle, +50 kg", 50), ("circle, +100 kg", 100), ("circle, +200 kg", 200)]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for e in board["entries"]:
+        ax.plot([p for _, p in pay], [1e3 * e["per_mission"][n]["task_error_max"] for n, _ in pay], "o-", label=e["entry"])
+    ax.set(xlabel="payload (kg)", ylabel="max task-space error on the circle (mm)", title="Fig. 11: tracking accuracy vs payload")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "fig11_payload.png"), dpi=110)
+    plt.close(fig)
+    # a rendered picture of the platform at the end of the best entry's step
+    from PIL import Image
+
+    from stewart_env import StewartModel, missions, simulate
+    from stewart_env.rendering import StewartRenderer
+
+    m = StewartModel.table1()
+    lab, kp, kd = entries[-1]
+    tr = simulate(m, kp, kd, missions.step([0.0, 0.0, 1.05, 0.05, 0.0, 0.0]), t_end=0.5, sample_dt=0.01)
+    Image.fromarray(StewartRenderer(m).frame(tr.q[-1], tr.F[-1], f"{lab}: roll + heave step, t = 0.5 s")).save(os.path.join(out, "platform.png"))

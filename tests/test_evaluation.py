@@ -1,0 +1,133 @@
+"""Harness and leaderboard: statistics on known inputs, end to end, resume, output agreement, Ray."""
+
+import csv
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from evaluation import stats
+from evaluation.harness import Profile, load_profile, run_profile
+from evaluation.suite import SUITE
+
+
+def test_iqm_and_aggregates_on_known_inputs():
+    assert stats.iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert stats.iqm(np.array([[1.0, 100.0], [2.0, 3.0]])) == pytest.approx(2.5)
+    a = stats.aggregate(np.array([1.0, 2.0, 3.0, 10.0]))
+    assert a["median"] == 2.5 and a["mean"] == 4.0 and a["iqm"] == pytest.approx(2.5)
+
+
+def test_bootstrap_ci():
+    rng = np.random.default_rng(0)
+    x = rng.normal(5.0, 1.0, (40, 3))
+    lo, hi = stats.stratified_bootstrap_ci(x, stats.iqm, reps=500)
+    assert lo < stats.iqm(x) < hi and hi - lo < 1.0
+    # the standard error of the mean of 120 N(0,1) draws is 0.091: a 95 % CI is about +-0.18
+    lo, hi = stats.stratified_bootstrap_ci(x, lambda s: float(np.mean(s)), reps=2000)
+    assert 0.25 < hi - lo < 0.45
+    assert stats.stratified_bootstrap_ci(np.array([[2.0, 3.0]]), stats.iqm) == (2.5, 2.5)
+
+
+def test_probability_of_improvement_on_known_inputs():
+    x = np.array([[1.0], [2.0]])
+    y = np.array([[3.0], [4.0]])
+    assert stats.probability_of_improvement(x, y)["value"] == 1.0
+    assert stats.probability_of_improvement(y, x)["value"] == 0.0
+    assert stats.probability_of_improvement(x, x)["value"] == 0.5
+    # 1 < 2 and 3 > 2: one win and one loss of two comparisons
+    assert stats.probability_of_improvement(np.array([[1.0], [3.0]]), np.array([[2.0]]))["value"] == 0.5
+    # averaged over tasks: a win on task 0 and a tie on task 1
+    assert stats.probability_of_improvement(np.array([[1.0, 5.0]]), np.array([[2.0, 5.0]]))["value"] == 0.75
+
+
+def test_curve_iqm_shapes():
+    c = stats.curve_iqm(np.array([[3.0, 2.0, 1.0], [4.0, 2.0, 1.5]]), reps=100)
+    assert len(c["iqm"]) == 3 and all(lo <= v <= hi for v, lo, hi in zip(c["iqm"], c["ci_low"], c["ci_high"]))
+
+
+def test_profiles_load_and_validate(tmp_path):
+    q, p = load_profile("quick"), load_profile("paper")
+    assert q.budget <= 500 and len(q.seeds) >= 3
+    assert p.budget == 3000 and len(p.seeds) >= 10
+    bad = tmp_path / "bad.toml"
+    bad.write_text('budget = 10\nseeds = [0]\nagents = ["hill-climb"]\n')
+    with pytest.raises(ValueError, match="unknown agent"):
+        load_profile(str(bad))
+    with pytest.raises(ValueError, match="no profile"):
+        load_profile("nope")
+
+
+def _tiny(name="tiny", **kw):
+    base = dict(
+        name=name, budget=20, seeds=[0, 1], agents=["ga", "random"], fixed=["paper", "model"], workers=1, bootstrap_reps=200,
+        agent_config={"ga": {"population": 10}, "random": {"batch": 10}},
+    )
+    base.update(kw)
+    return Profile(**base)
+
+
+def _numbers(board):
+    return [(r["entry"], r["seed"], r["mission"], r["cost"]) for r in board["runs"]]
+
+
+def test_outputs_agree_and_rank(tmp_path):
+    board = run_profile(_tiny(), str(tmp_path), progress=False)
+    md = (tmp_path / "leaderboard.md").read_text()
+    js = json.loads((tmp_path / "leaderboard.json").read_text())
+    rows = list(csv.DictReader((tmp_path / "leaderboard.csv").open()))
+    # JSON = what run_profile returned; CSV = JSON's per-run records
+    assert js["entries"][0]["entry"] == board["entries"][0]["entry"]
+    assert len(rows) == len(js["runs"]) == (2 * 2 + 2) * len(SUITE)
+    for r, j in zip(rows, js["runs"]):
+        assert r["entry"] == j["entry"] and int(r["seed"]) == j["seed"] and r["mission"] == j["mission"]
+        assert float(r["cost"]) == j["cost"]
+    # Markdown: the ranked table carries the JSON aggregates in the JSON order
+    table = [l for l in md.splitlines() if re.match(r"\| \d+ \|", l)]
+    assert [l.split("|")[2].strip() for l in table] == [e["entry"] for e in js["entries"]]
+    for l, e in zip(table, js["entries"]):
+        assert f"{e['heldout_normalised']['iqm']['value']:.3f}" in l.split("|")[5]
+    vals = [e["heldout_normalised"]["iqm"]["value"] for e in js["entries"]]
+    assert vals == sorted(vals)
+    paper = next(e for e in js["entries"] if e["entry"] == "paper")
+    assert paper["heldout_normalised"]["iqm"]["value"] == pytest.approx(1.0)
+    assert js["profile"]["budget"] == 20 and js["versions"]["numpy"]
+    for f in ("sample_efficiency.png", "missions.png", "fig8_leg_lengths.png", "fig9_forces.png", "fig10_track_error.png", "fig11_payload.png", "platform.png"):
+        assert (tmp_path / "figures" / f).stat().st_size > 10_000
+
+
+def test_resume_after_interruption(tmp_path):
+    prof = _tiny()
+    assert run_profile(prof, str(tmp_path / "a"), progress=False, max_jobs=3) == {}
+    done = list((tmp_path / "a" / "runs" / "tiny").rglob("scores.json"))
+    assert len(done) == 3
+    resumed = run_profile(prof, str(tmp_path / "a"), progress=False, figures=False)
+    fresh = run_profile(prof, str(tmp_path / "b"), progress=False, figures=False)
+    assert _numbers(resumed) == _numbers(fresh)
+    assert resumed["entries"][0]["heldout_normalised"] == fresh["entries"][0]["heldout_normalised"]
+
+
+def test_cli_end_to_end_with_schedule_policy(tmp_path):
+    prof = tmp_path / "p.toml"
+    prof.write_text(
+        'name = "e2e"\nbudget = 3\nseeds = [0]\nagents = ["ppo-schedule", "cmaes"]\nfixed = ["paper"]\nworkers = 2\nbootstrap_reps = 100\n'
+        '[agent_config.ppo-schedule]\noverrides = { n_envs = 1, n_steps = 100, batch_size = 50, n_epochs = 1 }\n'
+        '[agent_config.cmaes]\npopsize = 3\n'
+    )
+    p = subprocess.run([sys.executable, "-m", "evaluation", "--profile", str(prof), "--out", str(tmp_path / "out"), "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    js = json.loads((tmp_path / "out" / "leaderboard.json").read_text())
+    assert {e["entry"] for e in js["entries"]} == {"ppo-schedule", "cmaes", "paper"}
+    assert all(np.isfinite(r["cost"]) for r in js["runs"])
+    assert "Leaderboard" in p.stdout
+
+
+def test_ray_backend_same_numbers(tmp_path):
+    pytest.importorskip("ray", reason="the 'distributed' extra is not installed")
+    prof = _tiny(agents=["ga"], seeds=[0], fixed=["paper"])
+    local = run_profile(prof, str(tmp_path / "l"), progress=False, figures=False)
+    remote = run_profile(prof, str(tmp_path / "r"), backend="ray", progress=False, figures=False)
+    assert _numbers(local) == _numbers(remote)
