@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
         argv = argv[1:]
     ap = argparse.ArgumentParser(prog="python -m evaluation", description="Run a leaderboard profile and write results/leaderboard.{md,json,csv} and figures.")
     ap.add_argument("--profile", default="quick", help="profile name (quick, paper) or a TOML file")
-    ap.add_argument("--out", default="results", help="output directory (default: results)")
+    ap.add_argument("--out", help="output directory (default: results/ for the paper profile, results/<profile>/ otherwise)")
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
     ap.add_argument("--address", help="Ray cluster address (with --backend ray)")
     ap.add_argument("--workers", type=int, help="local processes or Ray CPUs (default: the profile's)")
@@ -34,6 +34,10 @@ def main(argv: list[str] | None = None) -> int:
             prof.name = f"{prof.name}-b{a.budget}"
         if a.seeds is not None:
             prof.seeds = a.seeds
+        if a.out is None:
+            import os
+
+            a.out = "results" if prof.name == "paper" else os.path.join("results", prof.name)
         board = run_profile(prof, a.out, backend=a.backend, address=a.address, workers=a.workers, progress=not a.no_progress, figures=not a.no_figures)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
