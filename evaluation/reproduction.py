@@ -78,12 +78,16 @@ def build_report(results: str = "results", docs: str = "docs", *, ga_budget: int
     lit = StewartModel.table1(geometry="table1-literal")
     lit_paper, lit_pm = _cost(lit, pkp, pkd, missions.leg_step(lit, 0.1))
     lit_ga, _ = _cost(lit, gkp, gkd, missions.leg_step(lit, 0.1))
+    # rotations exercise the platform inertia and the legs' spin; a heave step does not
+    yaw = missions.step([0.0, 0.0, 1.0, 0.0, 0.0, 0.05])
+    pitch = missions.step([0.0, 0.0, 1.0, 0.0, 0.05, 0.0])
     inertia = {}
     for f in (0.5, 1.0, 2.0):
         mm = StewartModel.table1(platform_inertia=np.asarray(m.platform_inertia) * f)
-        inertia[f] = _cost(mm, pkp, pkd, missions.leg_step(mm, 0.1))[0]
+        inertia[f] = _cost(mm, pkp, pkd, pitch)[0]
     no_axial = StewartModel.table1(lower_inertia=(1e-9, 2.8536, 2.8536), upper_inertia=(1e-9, 1.5921, 1.5921))
-    axial_cost = _cost(no_axial, pkp, pkd, missions.leg_step(no_axial, 0.1))[0]
+    axial_cost = _cost(no_axial, pkp, pkd, yaw)[0]
+    yaw_cost = _cost(m, pkp, pkd, yaw)[0]
     amp = {a: _cost(m, pkp, pkd, missions.leg_step(m, a))[0] for a in (0.05, 0.1, 0.2)}
     gc_cost, gc_m = _cost(m, pkp, pkd, step, gravity_compensation=True)
     band_ref_ok = paper_m["steady_state_error"] <= 0.02 * 0.1
@@ -102,7 +106,7 @@ def build_report(results: str = "results", docs: str = "docs", *, ga_budget: int
             "raw_xy": float(np.abs(e[:, :2]).max()),
             "sag_removed": float(np.abs(e - h.task_error[:, :3]).max()),
             "gravity_compensated": float(np.abs(g.task_error[:, :3]).max()),
-            "static_sag_z": float(-h.task_error[-1, 2]),
+            "static_sag_z": float(h.task_error[-1, 2]),  # reference minus actual height: > 0 when sagging
         }
 
     ce_paper, ce_ga = circle_errors(pkp, pkd), circle_errors(gkp, gkd)
@@ -174,8 +178,8 @@ def build_report(results: str = "results", docs: str = "docs", *, ga_budget: int
         row("base joint angles", str(list(GEOMETRIES["table1"]["alpha"])) + " deg", "the same"),
         row("platform joint angles", "[-2, 2, 118, 122, -122, **-18**] deg", f"b_6 = -118 deg (3-fold symmetry). The printed -18 (`table1-literal`): home Jacobian condition {lit.home_condition_number:.1f} instead of {m.home_condition_number:.2f}, static forces up to {np.abs(lit.static_forces()).max() / 1e3:.1f} kN instead of {np.abs(m.static_forces()).max() / 1e3:.2f} kN, and the paper's gains cost {lit_paper:.3f} on the nominal step instead of {paper_cost:.3f} (our GA's gains: {lit_ga:.3f} instead of {ga_cost:.3f})"),
         row("leg masses", "37.17 kg each part", "the same; centres of mass 0.475 m from each joint (mechanism.md)"),
-        row("leg inertias", "(0.0632, 2.8536, 2.8536), (0.0094, 1.5921, 1.5921) \"kg\"", f"kg m^2 in leg axes. The axial part matters because the universal joint makes the leg spin (eq. 11): with it set to zero the paper's gains cost {axial_cost:.5f} instead of {paper_cost:.5f}"),
-        row("platform", "194.71 kg (\"mass of each upper plate\"), no inertia", f"194.71 kg, inertia a thin disc of radius 1 m. Sensitivity of the paper's gains' cost to it: x0.5 {inertia[0.5]:.4f}, x1 {inertia[1.0]:.4f}, x2 {inertia[2.0]:.4f}"),
+        row("leg inertias", "(0.0632, 2.8536, 2.8536), (0.0094, 1.5921, 1.5921) \"kg\"", f"kg m^2 in leg axes. The universal joint makes a leg spin about its axis (eq. 11), so the axial inertia enters the dynamics; its effect on the cost is small: on a 0.05 rad yaw step the paper's gains cost {yaw_cost:.6f}, and {axial_cost:.6f} with the axial inertias set to zero (a relative change of {(axial_cost - yaw_cost) / yaw_cost:.1e}): the spin rate Gamma_dot sin(eps) stays small on these missions"),
+        row("platform", "194.71 kg (\"mass of each upper plate\"), no inertia", f"194.71 kg, inertia a thin disc of radius 1 m (a parameter). Sensitivity of the paper's gains' cost on a 0.05 rad pitch step: inertia x0.5 {inertia[0.5]:.4f}, x1 {inertia[1.0]:.4f}, x2 {inertia[2.0]:.4f}"),
         row("gain bounds", "Kp [1e4, 1e6] N/m, Kd [1e3, 1e5] N s/m", "the same; the RL action maps to them on a log scale, the GA decodes linearly as the paper says"),
         row("controller", "\"task space\" in the abstract, joint-space PD in Secs. IV-V", "joint-space PD (eq. 15), no gravity compensation; a gravity-compensated variant is offered and scored separately"),
         row("eq. 3, eq. 4, eq. 9/10, eq. 14", "misprints", "corrected (docs/model.md): S_phi S_theta; the rate map in the base frame; epsilon = elevation; r_i to the platform joint"),
@@ -203,7 +207,7 @@ def build_report(results: str = "results", docs: str = "docs", *, ga_budget: int
         "",
         "Maximum task-space position error on the circle (m):",
         "",
-        "| gains | as simulated (with the static sag) | horizontal only | sag removed (minus the PD hold response) | with gravity compensation | static sag in z |",
+        "| gains | as simulated (with the static sag) | horizontal only | sag removed (minus the PD hold response) | with gravity compensation | static sag (downwards) |",
         "| --- | --- | --- | --- | --- | --- |",
         f"| paper | {ce_paper['raw']:.2e} | {ce_paper['raw_xy']:.2e} | {ce_paper['sag_removed']:.2e} | {ce_paper['gravity_compensated']:.2e} | {ce_paper['static_sag_z']:.2e} |",
         f"| our GA | {ce_ga['raw']:.2e} | {ce_ga['raw_xy']:.2e} | {ce_ga['sag_removed']:.2e} | {ce_ga['gravity_compensated']:.2e} | {ce_ga['static_sag_z']:.2e} |",
