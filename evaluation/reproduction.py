@@ -228,8 +228,9 @@ def build_report(results: str = "results", docs: str = "docs", *, ga_budget: int
         L.append(f"| {lab}{', gravity compensated' if gc else ''} (max error, mm) | " + " | ".join(f"{1e3 * e:.3f}" for e in errs) + " |")
     L += [
         "",
-        "Without gravity compensation the error grows about linearly with the payload (the sag is load over stiffness); with it the",
-        "payload hardly matters. The controller stays stable and in the stroke at every payload, as the paper says.",
+        "Without gravity compensation the error grows about linearly with the payload (the sag is load over stiffness). With it",
+        f"the error is about {np.mean(np.array(fig11[('paper gains', False)]) / np.array(fig11[('paper gains', True)])):.0f} times smaller at every payload and still grows with the load, now through the dynamics of a",
+        "heavier platform. The controller stays stable and in the stroke at every payload, as the paper says.",
         "",
         "## The GA",
         "",
