@@ -18,6 +18,9 @@ StewartPD-v0:
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 StewartGainSchedule-v0:
+  # exploration noise re-draws all gains every 10 ms, so it must start small: at 1000 episodes
+  # (seeds 0/1) log_std_init -2 reached costs 0.69/0.77, -1 1.46/1.62, -3 0.97/0.90, -2.5 with
+  # 20 epochs 0.76/0.77, and gSDE (sde_sample_freq 8) 3.50/3.67
   policy: 'MlpPolicy'
   n_envs: 4
   n_timesteps: !!float 3e5
@@ -29,4 +32,4 @@ StewartGainSchedule-v0:
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   clip_range: 0.2
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
