@@ -55,7 +55,10 @@ def _load_config(path: str | None, agent: str) -> dict:
 
         data = yaml.safe_load(text)
     elif path.endswith(".toml"):
-        import tomllib
+        try:
+            import tomllib
+        except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+            import tomli as tomllib
 
         data = tomllib.loads(text)
     else:

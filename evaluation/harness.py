@@ -16,7 +16,6 @@ import os
 import platform
 import sys
 import time
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -24,6 +23,11 @@ from typing import Any
 import numpy as np
 
 from agents.base import atomic_json, atomic_write
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 from . import stats
 from .suite import METRICS, SUITE
