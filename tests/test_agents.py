@@ -1,7 +1,6 @@
 """Baselines: GA operators, search quality against random search, determinism, resume, CLI, Ray."""
 
 import json
-import os
 import subprocess
 import sys
 

@@ -5,14 +5,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from ..gains import action_to_gains
 from ..simulator import ClosedLoopRollout
-from .stewart_pd import check_action
-from .task import N_TASK_FEATURES, TaskConfig, task_features
+from .base import StewartTaskEnv, check_action
+from .task import N_TASK_FEATURES, task_features
 
 __all__ = ["StewartGainScheduleEnv"]
 
@@ -22,7 +21,7 @@ OBS_CLIP = 5.0
 RATE_TIME = 0.1
 
 
-class StewartGainScheduleEnv(gym.Env):
+class StewartGainScheduleEnv(StewartTaskEnv):
     """Schedule the twelve PD gains of the Stewart manipulator during the response.
 
     ## Description
@@ -63,13 +62,8 @@ class StewartGainScheduleEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
-
     def __init__(self, render_mode: str | None = None, control_interval: float = 0.01, **task: Any):
-        self.task = TaskConfig.build(**task)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.render_mode = render_mode
+        self._setup_task(render_mode, task)
         dt = self.task.dt or 1e-3
         ratio = float(control_interval) / dt if math.isfinite(float(control_interval)) else math.nan
         if not (ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
@@ -80,18 +74,10 @@ class StewartGainScheduleEnv(gym.Env):
         low = np.concatenate([np.full(12, -OBS_CLIP), [0.0], np.full(N_TASK_FEATURES, -1.0)]).astype(np.float32)
         high = np.concatenate([np.full(12, OBS_CLIP), [1.0], np.full(N_TASK_FEATURES, 1.0)]).astype(np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._payload = self.task.payload
-        self.model = self.task.make_model(self._payload)
-        self.mission = self.task.make_mission(self.model)
         self._rollout: ClosedLoopRollout | None = None
-        self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._payload = self.task.sample_payload(self.np_random)
-        if self._payload != self.model.payload:
-            self.model = self.model.replace(payload=self._payload)
-            self.mission = self.task.make_mission(self.model)
+        self._reset_task(seed)
         self._rollout = ClosedLoopRollout(
             self.model, self.mission, t_end=self.task.t_end, dt=self.task.dt,
             gravity_compensation=self.task.gravity_compensation,
@@ -153,22 +139,7 @@ class StewartGainScheduleEnv(gym.Env):
         tt = min(1.0, t / self.task.t_end)
         return np.concatenate([e, ed, [tt], task_features(self.task, self._payload)]).astype(np.float32)
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            from ..rendering import StewartRenderer
-
-            self._renderer = StewartRenderer(self.model)
-        t = 0.0 if self._rollout is None else self._rollout.t
-        img = self._renderer.frame(self._q if self._rollout is not None else self.mission.start_pose(self.model), self._F, f"t = {t:.2f} s")
-        if self.render_mode == "human":
-            self._renderer.show(img)
-            return None
-        return img
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _frame_state(self):
+        if self._rollout is None:
+            return self.mission.start_pose(self.model), None, "start"
+        return self._q, self._F, f"t = {self._rollout.t:.2f} s"

@@ -4,31 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from ..gains import action_to_gains
 from ..simulator import Trajectory, simulate
-from .task import N_TASK_FEATURES, TaskConfig, task_features
+from .base import StewartTaskEnv, check_action
+from .task import N_TASK_FEATURES, task_features
 
 __all__ = ["StewartPDEnv", "check_action"]
 
 
-def check_action(action: Any, shape: tuple[int, ...] = (12,)) -> tuple[np.ndarray, bool]:
-    """Validate an action: NaN/inf raise naming the component, wrong shapes raise, values
-    outside [-1, 1] are clipped (returned flag True)."""
-    a = np.asarray(action, dtype=np.float64)
-    if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        i = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action must be finite; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
-    clipped = bool(np.any(np.abs(a) > 1.0))
-    return np.clip(a, -1.0, 1.0), clipped
-
-
-class StewartPDEnv(gym.Env):
+class StewartPDEnv(StewartTaskEnv):
     """Tune the twelve PD gains of a 6-DOF Stewart manipulator in one decision.
 
     ## Description
@@ -85,28 +72,15 @@ class StewartPDEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
-
     def __init__(self, render_mode: str | None = None, **task: Any):
-        self.task = TaskConfig.build(**task)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.render_mode = render_mode
+        self._setup_task(render_mode, task)
         self.action_space = spaces.Box(-1.0, 1.0, (12,), np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (N_TASK_FEATURES,), np.float32)
-        self._payload = self.task.payload
-        self.model = self.task.make_model(self._payload)
-        self.mission = self.task.make_mission(self.model)
         self._last: Trajectory | None = None
-        self._renderer = None
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._payload = self.task.sample_payload(self.np_random)
-        if self._payload != self.model.payload:
-            self.model = self.model.replace(payload=self._payload)
-            self.mission = self.task.make_mission(self.model)
+        self._reset_task(seed)
         self._last = None
         if self.render_mode == "human":
             self.render()
@@ -121,28 +95,10 @@ class StewartPDEnv(gym.Env):
         )  # fmt: skip
         return self.outcome(kp, kd, clipped, traj)
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            from ..rendering import StewartRenderer
-
-            self._renderer = StewartRenderer(self.model)
+    def _frame_state(self):
         if self._last is not None and self._last.t.size:
-            q, F, title = self._last.q[-1], self._last.F[-1], f"t = {self._last.t[-1]:.2f} s"
-        else:
-            q, F, title = self.mission.start_pose(self.model), None, "start"
-        img = self._renderer.frame(q, F, title)
-        if self.render_mode == "human":
-            self._renderer.show(img)
-            return None
-        return img
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+            return self._last.q[-1], self._last.F[-1], f"t = {self._last.t[-1]:.2f} s"
+        return self.mission.start_pose(self.model), None, "start"
 
     # ------------------------------------------------------------------ pieces (shared with the vector env)
     def decode(self, action: Any) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -1,0 +1,72 @@
+"""What both environments share: the task, payload draws, action checks and rendering."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .task import TaskConfig
+
+__all__ = ["StewartTaskEnv", "check_action"]
+
+
+def check_action(action: Any, shape: tuple[int, ...] = (12,)) -> tuple[np.ndarray, bool]:
+    """Validate an action: NaN/inf raise naming the component, wrong shapes raise, values
+    outside [-1, 1] are clipped (returned flag True)."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        i = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"action must be finite; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
+    clipped = bool(np.any(np.abs(a) > 1.0))
+    return np.clip(a, -1.0, 1.0), clipped
+
+
+class StewartTaskEnv(gym.Env):
+    """Base class: subclasses set the spaces and implement ``step`` and :meth:`_frame_state`."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def _setup_task(self, render_mode: str | None, task: dict) -> None:
+        self.task = TaskConfig.build(**task)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._payload = self.task.payload
+        self.model = self.task.make_model(self._payload)
+        self.mission = self.task.make_mission(self.model)
+        self._renderer = None
+
+    def _reset_task(self, seed: int | None) -> None:
+        """Seed, draw the payload (with ``payload_range``) and rebuild the machine if it changed."""
+        gym.Env.reset(self, seed=seed)
+        self._payload = self.task.sample_payload(self.np_random)
+        if self._payload != self.model.payload:
+            self.model = self.model.replace(payload=self._payload)
+            self.mission = self.task.make_mission(self.model)
+
+    def _frame_state(self) -> tuple[np.ndarray, np.ndarray | None, str]:
+        """``(pose, leg forces or None, title)`` of the picture to draw now."""
+        raise NotImplementedError
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from ..rendering import StewartRenderer
+
+            self._renderer = StewartRenderer(self.model)
+        img = self._renderer.frame(*self._frame_state())
+        if self.render_mode == "human":
+            self._renderer.show(img)
+            return None
+        return img
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
