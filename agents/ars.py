@@ -95,6 +95,8 @@ class ARS(Tuner):
     env_id = "StewartGainSchedule-v1"
     supports_tasks = False
     defaults = dict(n_directions=8, top_directions=4, step_size=0.02, noise=0.03)
+    #: episodes an iteration leaves for scoring the final policy
+    final_episodes = 1
 
     def __init__(self, **config):
         super().__init__(**config)
@@ -121,12 +123,14 @@ class ARS(Tuner):
         d.pop("_venv_cache", None)
         return d
 
-    def _rollouts(self, policies: list[LinearPolicy], evaluator) -> tuple[np.ndarray, list[dict], np.ndarray]:
-        """Returns, final infos and all observations of one episode per policy (in parallel)."""
+    def _rollouts(self, policies: list[LinearPolicy], evaluator, same_episode: bool = False) -> tuple[np.ndarray, list[dict], np.ndarray]:
+        """Returns, final infos and all observations of one episode per policy (in parallel);
+        ``same_episode`` runs every policy on the episode of the first (one reset seed)."""
         n = len(policies)
         venv = self._venv(evaluator, n)
         t = time.perf_counter()
-        obs, _ = venv.reset(seed=int(evaluator.seed_base + evaluator.episodes))
+        first = int(evaluator.seed_base + evaluator.episodes)
+        obs, _ = venv.reset(seed=[first] * n if same_episode else first)
         ret, done = np.zeros(n), np.zeros(n, bool)
         infos: list[dict] = [{} for _ in range(n)]
         seen = [obs.copy()]
@@ -144,6 +148,14 @@ class ARS(Tuner):
         evaluator.episodes += n
         return ret, infos, np.concatenate(seen)
 
+    def _obs_dim(self, evaluator) -> int:
+        import gymnasium as gym
+
+        env = gym.make(self.env_id, **evaluator.env_kwargs)
+        n = int(env.observation_space.shape[0])
+        env.close()
+        return n
+
     def _policy(self, st: _ARSState, M: np.ndarray) -> LinearPolicy:
         dim = M.shape[1] - 1
         return LinearPolicy(M, st.stats.mean_(dim), st.stats.std(dim))
@@ -152,12 +164,8 @@ class ARS(Tuner):
         c, st = self.config, state.algo
         N, b = int(c["n_directions"]), int(c["top_directions"])
         if st.M.size == 0:
-            import gymnasium as gym
-
-            env = gym.make(self.env_id, **evaluator.env_kwargs)
-            st.M = np.zeros((12, env.observation_space.shape[0] + 1))
-            env.close()
-        if budget - state.episodes - 1 < 2 * N:  # one episode is kept for the final policy
+            st.M = np.zeros((12, self._obs_dim(evaluator) + 1))
+        if budget - state.episodes - self.final_episodes < 2 * N:  # kept for scoring the final policy
             state.done = True
             return
         deltas = st.rng.standard_normal((N,) + st.M.shape)
@@ -193,7 +201,7 @@ class ARS(Tuner):
     def result(self, state: RunState, seed: int, budget: int, evaluator):
         from .base import TuneResult
 
-        pol = getattr(self, "final_policy", None) or self._policy(state.algo, state.algo.M)
+        pol = getattr(self, "final_policy", None) or self._current_policy(state, evaluator)
         g = self._mean_gains(pol, evaluator)
         return TuneResult(
             agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,
@@ -202,6 +210,10 @@ class ARS(Tuner):
             config=dict(self.config), extra={"best_info": state.best_info, "linear_policy": pol.to_dict(), "iterations": state.algo.iterations,
                                              "anytime": {str(k): v for k, v in sorted(getattr(state, "anytime", {}).items())}},
         )  # fmt: skip
+
+    def _current_policy(self, state: RunState, evaluator) -> LinearPolicy:
+        """The policy an interrupted run would deliver now."""
+        return self._policy(state.algo, state.algo.M)
 
     def _mean_gains(self, pol: LinearPolicy, evaluator) -> np.ndarray:
         """The geometric mean of the gains the policy chooses over one training-task episode."""

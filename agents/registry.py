@@ -99,6 +99,8 @@ _BUILTIN: list[TunerSpec] = [
     TunerSpec("nevergrad", "agents.external:nevergrad_ngopt", protocol="ask-tell", extra="tuners", weight=1.2, description="Nevergrad NGOpt"),
     TunerSpec("ars", "agents.ars:ARS", returns="policy", env_id="StewartGainSchedule-v1", weight=2.0,
               description="ARS V2-t (Mania et al. 2018): a linear gain-schedule policy"),  # fmt: skip
+    TunerSpec("ars-residual", "agents.residual:ResidualARS", returns="policy", env_id="StewartGainSchedule-v1", weight=2.0,
+              description="CMA-ES fixed gains, then ARS on a linear residual gain schedule around them"),  # fmt: skip
     TunerSpec("sac", "agents.sac:SACScheduleTuner", returns="policy", env_id="StewartGainSchedule-v1", extra="rl", weight=12.0,
               zoo_config=True, description="SAC (stable-baselines3) gain-schedule policy"),  # fmt: skip
     TunerSpec("model", "agents.fixed:ModelBasedTuner", kind="fixed", description="gains from the model: leg-space mass, damping ratio 0.8"),

@@ -229,6 +229,48 @@ def test_schedule_finds_what_fixed_gains_cannot():
     assert sched.cost < fixed.cost
 
 
+def test_residual_stage_one_is_the_cmaes_entry_and_the_residual_starts_at_its_gains():
+    """ars-residual's fixed-gain stage is the cmaes entry's run (whole generations up to a third
+    of the budget, here 19 x 11 = 209 episodes of 600); its policy with a zero residual scores
+    exactly those gains' StewartPD-v1 cost (the schedule env with a constant action sums to the
+    one-decision env's cost, to 1e-12), and the kept policy is never worse than the fixed gains."""
+    import gymnasium as gym
+
+    from agents.ars import LinearPolicy
+
+    res = make_tuner("ars-residual").run(600, seed=1)
+    base = make_tuner("cmaes").run(209, seed=1)
+    assert res.extra["base_action"] == base.extra["best_action"] and res.extra["base_cost"] == base.cost
+    assert res.extra["residual_kept"] and res.cost < 0.9 * base.cost  # 0.256 against 0.405
+    assert res.episodes_used <= 600
+    M = np.zeros((12, 24))
+    M[:, -1] = base.extra["best_action"]
+    pol = LinearPolicy(M, np.zeros(23), np.ones(23))
+    env = gym.make("StewartGainSchedule-v1")
+    obs, _ = env.reset(seed=0)
+    while True:
+        obs, _, term, trunc, info = env.step(pol.predict(obs)[0])
+        if term or trunc:
+            break
+    assert info["cost"] == pytest.approx(base.cost, rel=1e-12, abs=0)
+
+
+def test_residual_resumes_exactly_in_either_stage_and_takes_given_gains(tmp_path):
+    full = make_tuner("ars-residual").run(300, seed=3)
+    for stop in (3, 12):  # in the fixed-gain stage (10 generations), and in the ARS stage
+        ck = str(tmp_path / f"ck{stop}.pkl")
+        make_tuner("ars-residual").run(300, seed=3, checkpoint=ck, stop_after=stop)
+        resumed = make_tuner("ars-residual").run(300, seed=3, checkpoint=ck, resume=True)
+        assert _numbers(resumed) == _numbers(full) and resumed.extra["linear_policy"] == full.extra["linear_policy"]
+    given = make_tuner("ars-residual", {"base_action": full.extra["base_action"]}).run(100, seed=3)
+    assert given.extra["base_episodes"] == 0 and given.extra["base_action"] == full.extra["base_action"]
+    assert given.history[0]["episodes"] == 16  # the first ARS iteration: 8 directions, both signs
+    for bad, msg in (({"base_fraction": 1.0}, "base_fraction must be a number in"), ({"base_action": [0.0] * 11}, "base_action must be 12"),
+                     ({"base_action": [2.0] * 12}, "base_action must be 12"), ({"noise": 0.0}, "noise must be > 0")):  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            make_tuner("ars-residual", bad)
+
+
 # ---------------------------------------------------------------------------- the open tuner protocol
 
 
