@@ -97,6 +97,8 @@ class ARS(Tuner):
     defaults = dict(n_directions=8, top_directions=4, step_size=0.02, noise=0.03)
     #: episodes an iteration leaves for scoring the final policy
     final_episodes = 1
+    #: the key of the policy in the result's ``extra`` and in the anytime snapshots
+    policy_key = "linear_policy"
 
     def __init__(self, **config):
         super().__init__(**config)
@@ -182,7 +184,7 @@ class ARS(Tuner):
 
     def snapshot(self, state: RunState, evaluator) -> dict | None:
         st = state.algo
-        return None if st.M.size == 0 else {"linear_policy": self._policy(st, st.M).to_dict()}
+        return None if st.M.size == 0 else {self.policy_key: self._policy(st, st.M).to_dict()}
 
     def finalize(self, state: RunState, evaluator, budget: int) -> None:
         st = state.algo
@@ -207,7 +209,7 @@ class ARS(Tuner):
             agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,
             kp=g[:6].tolist(), kd=g[6:].tolist(), cost=float(state.best_cost), wall_time_s=float(state.wall_time_s),
             sim_time_s=float(state.sim_time_s), history=list(state.history), env_id=self.env_id, env_kwargs=evaluator.env_kwargs,
-            config=dict(self.config), extra={"best_info": state.best_info, "linear_policy": pol.to_dict(), "iterations": state.algo.iterations,
+            config=dict(self.config), extra={"best_info": state.best_info, self.policy_key: pol.to_dict(), "iterations": state.algo.iterations,
                                              "anytime": {str(k): v for k, v in sorted(getattr(state, "anytime", {}).items())}},
         )  # fmt: skip
 

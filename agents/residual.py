@@ -2,12 +2,20 @@
 
 Fixed gains tuned by CMA-ES are a strong start: on the paper's step every Kp sits at its bound
 and the Kd are tuned to a fraction of a per cent. What is left is in *when* the gains act, and a
-feedback policy can reach it: the entry learns a linear residual policy around the fixed gains,
+classical gain schedule reaches it: each leg's gains move with the size of that leg's own error,
 
-    a = clip(a_fixed + W (x - mu) / sigma, -1, 1),
+    a_Kp,i = a_Kp,i^fixed + W[0] . phi_i,    a_Kd,i = a_Kd,i^fixed + W[1] . phi_i,
+    phi_i = (|e_i|, |r_i|, e_i^2, r_i^2, |e_i r_i|),
 
-with ``x`` the observation of StewartGainSchedule-v1 (leg errors and rates, elapsed time, task
-features) and ``W`` starting at zero, so the policy starts exactly at the fixed gains.
+with ``e_i`` and ``r_i`` leg ``i``'s normalised error and rate error (observation entries ``i``
+and ``6 + i`` of StewartGainSchedule-v1), ``a`` clipped to [-1, 1]. The ten weights ``W`` are
+shared by the six legs and start at zero. The structure is what lets it generalise: the residual
+vanishes where a leg is on its reference (a circle, tracked with small errors, keeps the fixed
+gains), it does not depend on the sign of the error (a step down is scheduled as a step up),
+and one leg's gains do not depend on the others' errors (on the paper's step all six legs move
+alike, so cross-leg weights could not be learned; a full linear policy on the observation learns
+them from noise and fails on every held-out mission: held-out IQM 6.6 against 0.52 for the
+fixed gains it started from, measured).
 
 It runs in two stages within one budget:
 
@@ -15,12 +23,11 @@ It runs in two stages within one budget:
    12 fixed gains on StewartPD-v1 with the same task (whole generations, as ``cmaes`` runs them,
    on the run's episode seeds). A run given ``base_action`` (12 actions, e.g. the ``best_action``
    of an earlier ``cmaes`` run) skips this stage.
-2. The rest: ARS V2-t (:class:`agents.ars.ARS`) on ``W``, the bias column held at ``a_fixed`` in
-   the perturbations' mean. The residual starts at zero, so ARS explores around the fixed gains
-   with a small ``noise`` (default 0.001; the fixed-gain optimum is narrow: a perturbation of
-   0.03 of every action, ARS's default, costs 25 %) and ``step_size`` (0.001).
+2. The rest: ARS (Mania, Guy and Recht 2018; :class:`agents.ars.ARS`'s update with its top
+   directions, ``W`` taking the place of its ``M``; V1-t: the features are bounded, |e|, |r| <= 5,
+   and are not normalised, so the residual stays zero at zero error) on ``W``.
 
-The final residual policy and the fixed gains alone are scored on the same episode (the two
+The final residual schedule and the fixed gains alone are scored on the same episode (the two
 episodes the last iteration leaves); the better is the result, so the entry never returns
 worse than its own fixed gains on the training task (``extra["residual_kept"]`` says which).
 The split is fixed by the budget of the run's first start: a resume with a larger budget gives
@@ -35,12 +42,43 @@ from typing import Any
 
 import numpy as np
 
-from .ars import ARS, LinearPolicy, _ARSState, _Stats
+from .ars import ARS, _ARSState, _Stats
 from .base import RunState
 from .cmaes import CMAAskTell, cma_ask_tell
 from .evaluator import Evaluator
 
-__all__ = ["ResidualARS"]
+__all__ = ["ResidualARS", "ResidualSchedule", "FEATURES"]
+
+#: the per-leg features of the residual, in the order of ``W``'s columns
+FEATURES = ("|e|", "|r|", "e^2", "r^2", "|e r|")
+
+
+class ResidualSchedule:
+    """A gain schedule around fixed gains (module docstring): ``base_action`` (12) and ``W``
+    (2, 5) weights of :data:`FEATURES` for the Kp and Kd actions; ``predict`` has SB3's signature
+    and takes one observation or a batch."""
+
+    def __init__(self, base_action, W):
+        self.base_action = np.asarray(base_action, float)
+        self.W = np.asarray(W, float)
+        if self.base_action.shape != (12,) or self.W.shape != (2, len(FEATURES)):
+            raise ValueError(f"a residual schedule needs base_action (12,) and W (2, {len(FEATURES)}); got {self.base_action.shape}, {self.W.shape}")
+        if not (np.all(np.isfinite(self.base_action)) and np.all(np.isfinite(self.W))):
+            raise ValueError("a residual schedule needs finite base_action and W")
+
+    def residual(self, obs: np.ndarray) -> np.ndarray:
+        """The (..., 12) shift of the actions for observations (..., n >= 12)."""
+        o = np.asarray(obs, float)
+        e, r = np.abs(o[..., :6]), np.abs(o[..., 6:12])
+        phi = np.stack([e, r, e * e, r * r, e * r], axis=-1)  # (..., 6 legs, 5)
+        s = phi @ self.W.T  # (..., 6, 2): Kp and Kd shifts per leg
+        return np.concatenate([s[..., 0], s[..., 1]], axis=-1)
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.clip(self.base_action + self.residual(obs), -1.0, 1.0).astype(np.float32), None
+
+    def to_dict(self) -> dict:
+        return {"base_action": self.base_action.tolist(), "W": self.W.tolist()}
 
 
 @dataclass
@@ -58,8 +96,9 @@ class ResidualARS(ARS):
     """The ``ars-residual`` tuner: CMA-ES fixed gains, then ARS on a linear residual policy."""
 
     name = "ars-residual"
-    defaults = dict(n_directions=8, top_directions=4, step_size=0.001, noise=0.001, base_fraction=1 / 3, base_action=None, sigma0=0.5)
-    final_episodes = 2  # the residual policy and the fixed gains, on one episode
+    defaults = dict(n_directions=4, top_directions=2, step_size=0.02, noise=0.05, base_fraction=1 / 3, base_action=None, sigma0=0.5)
+    final_episodes = 2  # the residual schedule and the fixed gains, on one episode
+    policy_key = "residual_schedule"
 
     def __init__(self, **config: Any):
         super().__init__(**config)
@@ -124,32 +163,28 @@ class ResidualARS(ARS):
             self._base_generation(state, evaluator, budget)
             return
         if st.M.size == 0:
-            st.M = np.zeros((12, self._obs_dim(evaluator) + 1))
-            st.M[:, -1] = st.base_action
+            st.M = np.zeros((2, len(FEATURES)))
         super().iterate(state, evaluator, budget)  # the history's best cost: the best policy episode so far, as for ars
+
+    def _policy(self, st: _ResidualState, M: np.ndarray) -> ResidualSchedule:
+        return ResidualSchedule(st.base_action, M)
 
     def snapshot(self, state: RunState, evaluator) -> dict | None:
         st: _ResidualState = state.algo
-        if st.M.size:
-            return super().snapshot(state, evaluator)
+        if st.base_action is not None:
+            return {self.policy_key: self._policy(st, st.M if st.M.size else np.zeros((2, len(FEATURES)))).to_dict()}
         if state.best_action is None:
             return None
-        dim = self._obs_dim(evaluator)  # still in the fixed-gain stage: the best fixed gains as a policy
-        M = np.zeros((12, dim + 1))
-        M[:, -1] = state.best_action
-        return {"linear_policy": LinearPolicy(M, np.zeros(dim), np.ones(dim)).to_dict()}
+        return {self.policy_key: ResidualSchedule(state.best_action, np.zeros((2, len(FEATURES)))).to_dict()}  # the fixed-gain stage
 
     def finalize(self, state: RunState, evaluator, budget: int) -> None:
         st: _ResidualState = state.algo
         if st.base_action is None:
             self._end_base(state)
         if st.M.size == 0:
-            st.M = np.zeros((12, self._obs_dim(evaluator) + 1))
-            st.M[:, -1] = st.base_action
+            st.M = np.zeros((2, len(FEATURES)))
         learned = self._policy(st, st.M)
-        base_M = np.zeros_like(st.M)
-        base_M[:, -1] = st.base_action
-        base = self._policy(st, base_M)
+        base = self._policy(st, np.zeros_like(st.M))
         n_final = min(2, budget - state.episodes)
         if n_final < 1:
             raise RuntimeError(f"ars-residual: no episode left to score the final policy (budget {budget})")
@@ -164,11 +199,11 @@ class ResidualARS(ARS):
         self.final_policy = pols[keep]
         self._residual_kept = keep == 0
 
-    def _current_policy(self, state: RunState, evaluator) -> LinearPolicy:
+    def _current_policy(self, state: RunState, evaluator) -> ResidualSchedule:
         snap = self.snapshot(state, evaluator)
         if snap is None:
             raise RuntimeError("ars-residual: no episode was evaluated")
-        return LinearPolicy(**snap["linear_policy"])
+        return ResidualSchedule(**snap[self.policy_key])
 
     def result(self, state: RunState, seed: int, budget: int, evaluator):
         res = super().result(state, seed, budget, evaluator)

@@ -181,7 +181,8 @@ def _gain_action(result: dict) -> np.ndarray:
 def schedule_policy(result: dict, run_dir: str):
     """The gain-schedule policy an entry returned (an SB3 policy in ``policy.zip`` of the class
     ``extra["sb3_algo"]``, PPO by default; a time-indexed schedule in ``extra["schedule"]``; a
-    linear policy in ``extra["linear_policy"]``), or None for an entry that returned gains."""
+    linear policy in ``extra["linear_policy"]``; a residual schedule in
+    ``extra["residual_schedule"]``), or None for an entry that returned gains."""
     extra = result.get("extra") or {}
     if extra.get("schedule") is not None:
         from agents.schedule import PhaseSchedule
@@ -191,6 +192,10 @@ def schedule_policy(result: dict, run_dir: str):
         from agents.ars import LinearPolicy
 
         return LinearPolicy(**extra["linear_policy"])
+    if extra.get("residual_schedule") is not None:
+        from agents.residual import ResidualSchedule
+
+        return ResidualSchedule(**extra["residual_schedule"])
     if result.get("env_id", "").startswith("StewartGainSchedule") and os.path.exists(os.path.join(run_dir, "policy.zip")):
         import stable_baselines3
 
@@ -252,8 +257,9 @@ def anytime_scores(result: dict, run_dir: str, suite: str = "paper") -> dict[str
 
             policy = schedule_policy(result, run_dir)
             policy.policy.load_state_dict(torch.load(io.BytesIO(base64.b64decode(snap["policy_state"])), weights_only=True))
-        elif "linear_policy" in snap:
-            ex["linear_policy"] = snap["linear_policy"]
+        elif "linear_policy" in snap or "residual_schedule" in snap:
+            key = "linear_policy" if "linear_policy" in snap else "residual_schedule"
+            ex[key] = snap[key]
         elif "action" in snap:
             a = np.asarray(snap["action"], float)
             if ex.get("schedule") is not None:

@@ -236,16 +236,14 @@ def test_residual_stage_one_is_the_cmaes_entry_and_the_residual_starts_at_its_ga
     one-decision env's cost, to 1e-12), and the kept policy is never worse than the fixed gains."""
     import gymnasium as gym
 
-    from agents.ars import LinearPolicy
+    from agents.residual import ResidualSchedule
 
     res = make_tuner("ars-residual").run(600, seed=1)
     base = make_tuner("cmaes").run(209, seed=1)
     assert res.extra["base_action"] == base.extra["best_action"] and res.extra["base_cost"] == base.cost
-    assert res.extra["residual_kept"] and res.cost < 0.9 * base.cost  # 0.256 against 0.405
+    assert res.extra["residual_kept"] and res.cost < 0.9 * base.cost  # 0.321 against 0.405
     assert res.episodes_used <= 600
-    M = np.zeros((12, 24))
-    M[:, -1] = base.extra["best_action"]
-    pol = LinearPolicy(M, np.zeros(23), np.ones(23))
+    pol = ResidualSchedule(base.extra["best_action"], np.zeros((2, 5)))
     env = gym.make("StewartGainSchedule-v1")
     obs, _ = env.reset(seed=0)
     while True:
@@ -255,16 +253,35 @@ def test_residual_stage_one_is_the_cmaes_entry_and_the_residual_starts_at_its_ga
     assert info["cost"] == pytest.approx(base.cost, rel=1e-12, abs=0)
 
 
+def test_residual_schedule_is_leg_local_sign_symmetric_and_zero_on_the_reference():
+    from agents.residual import ResidualSchedule
+
+    rng = np.random.default_rng(0)
+    pol = ResidualSchedule(rng.uniform(-0.5, 0.5, 12), rng.normal(0, 0.3, (2, 5)))
+    obs = rng.uniform(-2, 2, 23).astype(np.float32)
+    assert np.allclose(pol.residual(-obs), pol.residual(obs))  # a step down is scheduled as a step up
+    on_ref = obs.copy()
+    on_ref[:12] = 0.0
+    assert np.array_equal(pol.predict(on_ref)[0], np.clip(pol.base_action, -1, 1).astype(np.float32))
+    moved = obs.copy()
+    moved[2] += 1.0  # leg 3's error: only leg 3's Kp and Kd move
+    d = pol.residual(moved) - pol.residual(obs)
+    assert np.flatnonzero(np.abs(d) > 1e-12).tolist() == [2, 8]
+    assert np.allclose(pol.predict(np.stack([obs, moved]))[0], [pol.predict(obs)[0], pol.predict(moved)[0]])
+    with pytest.raises(ValueError, match="W"):
+        ResidualSchedule(np.zeros(12), np.zeros((12, 24)))
+
+
 def test_residual_resumes_exactly_in_either_stage_and_takes_given_gains(tmp_path):
     full = make_tuner("ars-residual").run(300, seed=3)
     for stop in (3, 12):  # in the fixed-gain stage (10 generations), and in the ARS stage
         ck = str(tmp_path / f"ck{stop}.pkl")
         make_tuner("ars-residual").run(300, seed=3, checkpoint=ck, stop_after=stop)
         resumed = make_tuner("ars-residual").run(300, seed=3, checkpoint=ck, resume=True)
-        assert _numbers(resumed) == _numbers(full) and resumed.extra["linear_policy"] == full.extra["linear_policy"]
+        assert _numbers(resumed) == _numbers(full) and resumed.extra["residual_schedule"] == full.extra["residual_schedule"]
     given = make_tuner("ars-residual", {"base_action": full.extra["base_action"]}).run(100, seed=3)
     assert given.extra["base_episodes"] == 0 and given.extra["base_action"] == full.extra["base_action"]
-    assert given.history[0]["episodes"] == 16  # the first ARS iteration: 8 directions, both signs
+    assert given.history[0]["episodes"] == 8  # the first ARS iteration: 4 directions, both signs
     for bad, msg in (({"base_fraction": 1.0}, "base_fraction must be a number in"), ({"base_action": [0.0] * 11}, "base_action must be 12"),
                      ({"base_action": [2.0] * 12}, "base_action must be 12"), ({"noise": 0.0}, "noise must be > 0")):  # fmt: skip
         with pytest.raises(ValueError, match=msg):
