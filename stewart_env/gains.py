@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 __all__ = ["KP_BOUNDS", "KD_BOUNDS", "GainBox", "TABLE1_BOX", "action_to_gains", "gains_to_action", "PAPER_GAINS"]
 
@@ -103,16 +104,52 @@ def action_to_gains(action: Any, box: GainBox | None = None) -> tuple[np.ndarray
     return _gains_of_valid_action(a, box)
 
 
+@njit(cache=True)
+def _map_action(a, c0, span, kp, kd) -> int:
+    """One action (12, float32 or float64) into ``kp``, ``kd``: ``10 ** (c0 + (a + 1) / 2 span)``
+    after clipping to [-1, 1]. Returns 0, 1 when a component was clipped, or 2 (writing
+    nothing) when one is not finite. Every path from actions to gains runs this arithmetic, so
+    that the environments, their vector versions and the tuners agree to the last bit."""
+    for i in range(12):
+        if not np.isfinite(a[i]):
+            return 2
+    flags = 0
+    for i in range(12):
+        v = np.float64(a[i])
+        if v > 1.0:
+            v = 1.0
+            flags = 1
+        elif v < -1.0:
+            v = -1.0
+            flags = 1
+        g = 10.0 ** (c0[i] + (v + 1.0) * 0.5 * span[i])
+        if i < 6:
+            kp[i] = g
+        else:
+            kd[i - 6] = g
+    return flags
+
+
+@njit(cache=True)
+def _map_actions(a, c0, span, kp, kd) -> None:
+    """:func:`_map_action` for each row of ``a`` (n, 12) into ``kp``, ``kd`` (n, 6)."""
+    for r in range(a.shape[0]):
+        _map_action(a[r], c0, span, kp[r], kd[r])
+
+
 def _gains_of_valid_action(a: np.ndarray, box: GainBox | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`action_to_gains` for an action already checked (finite, in [-1, 1]): the same
-    arithmetic without the checks (and, for one action, in three array operations instead of
-    ten, with the same rounding), for the environments' hot path."""
+    """:func:`action_to_gains` for an action already checked (finite, in [-1, 1], float64):
+    the same arithmetic without the checks, for the environments' hot paths."""
     b = TABLE1_BOX if box is None else box
+    c0, span = b._log_terms()
     if a.shape == (12,):
-        c0, span = b._log_terms()
-        g = 10.0 ** (c0 + (a + 1.0) * 0.5 * span)
-        return g[:6], g[6:]
-    return _log_map(a[..., :6], *b.kp_bounds), _log_map(a[..., 6:], *b.kd_bounds)
+        kp, kd = np.empty(6), np.empty(6)
+        _map_action(a, c0, span, kp, kd)
+        return kp, kd
+    rows = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 12)
+    kp, kd = np.empty((len(rows), 6)), np.empty((len(rows), 6))
+    _map_actions(rows, c0, span, kp, kd)
+    return kp.reshape(a.shape[:-1] + (6,)), kd.reshape(a.shape[:-1] + (6,))
 
 
 def gains_to_action(kp: Any, kd: Any, box: GainBox | None = None) -> np.ndarray:

@@ -20,6 +20,7 @@ from numba import njit, prange
 from ._fast import OK, closed_loop_rhs
 from .actuators import Actuator, Sensor
 from .cost import SETTLED_BEFORE
+from .gains import _map_action
 from .missions import Mission
 from .model import StewartModel
 
@@ -283,6 +284,38 @@ def _advance(
     acc[_A_FVAL] = fail_val
     acc[_A_STATUS] = status
     acc[_A_HPREV] = hprev
+
+
+@njit(cache=True)
+def _advance_observe(
+    action, kp, kd, k_start, k_stop, continuation, c0, span, obs, fl, it,
+    x, acc, Fhold, Lh, dLh, Ch, refL, refdL, refF, refpose, B, P, legp, Ip, g, dnorm, flim, noiseL, noisedL, rec, L, dL, F, U,
+):  # fmt: skip
+    """The gain-schedule environment's step in one call: the 12 actions mapped into ``kp``,
+    ``kd`` (:func:`stewart_env.gains._map_action`: checked, clipped, log scale), :func:`_advance`
+    to ``k_stop`` (not recording), and the leg errors, rate errors and elapsed time written into
+    ``obs[:13]`` (the arithmetic of ``StewartGainScheduleEnv._write_obs``). The scalars come
+    packed, to keep the call short: ``fl`` = ``[obs_scale, rate_time, obs_clip, t_end, dt, mp, lo,
+    hi, A, tau]``, ``it`` = ``[const, sample_every, hold_every, n_fine, n_sub, delay]``; ``rec``
+    stands for the eight recording arrays. Returns ``(k, flags)``: the coarse step reached and
+    the action's flags (2: not finite, and nothing was done)."""
+    flags = _map_action(action, c0, span, kp, kd)
+    if flags == 2:
+        return k_start, flags
+    obs_scale, rate_time, obs_clip, t_end, dt = fl[0], fl[1], fl[2], fl[3], fl[4]
+    const = it[0] != 0
+    _advance(
+        x, acc, Fhold, Lh, dLh, Ch, k_start, k_stop, continuation, refL, refdL, refF, refpose, const, kp, kd, dt, it[1],
+        it[2], it[3], it[4], B, P, legp, fl[5], Ip, g, fl[6], fl[7], fl[8], dnorm, flim, fl[9], it[5], noiseL, noisedL, False,
+        rec, rec, rec, rec, rec, rec, rec, rec, L, dL, F, U,
+    )  # fmt: skip
+    k = k_stop if int(acc[_A_STATUS]) == STATUS_OK else int(np.rint(acc[_A_T] / dt))
+    j = _ref_index(const, 2 * k)
+    for i in range(6):
+        obs[i] = min(max((refL[j, i] - L[i]) / obs_scale, -obs_clip), obs_clip)
+        obs[6 + i] = min(max((refdL[j, i] - dL[i]) * rate_time / obs_scale, -obs_clip), obs_clip)
+    obs[12] = min(1.0, k * dt / t_end)
+    return k, flags
 
 
 @njit(cache=True)
@@ -896,6 +929,28 @@ def simulate_batch(
     return [_trajectory(rec, metrics, n, setup, record) for n in range(kpN.shape[0])]
 
 
+def _cached_setup(model: StewartModel, mission: Mission, opts: SimOptions, cache: dict | None) -> tuple[dict, np.ndarray]:
+    """``(setup, feed-forward)`` of a rollout, from ``cache`` when it holds this very model and
+    mission with the same options (the sensor's noise seed aside, which is put in)."""
+    key = None
+    if cache is not None:
+        try:
+            key = (id(model), id(mission), opts.replace(noise_seed=0))
+            hash(key)
+        except TypeError:  # options with unhashable values (a start pose array) are not cached
+            key = None
+    hit = cache.get(key) if key is not None else None
+    if hit is not None and hit[0] is model and hit[1] is mission:
+        return dict(hit[2], noise_seed=opts.noise_seed), hit[3]
+    s = _setup(model, mission, opts)
+    Fff = _feedforward(model, s, np.array([model.payload]))[0]
+    if key is not None:
+        if len(cache) >= 64:  # random draws give a new machine every episode
+            cache.clear()
+        cache[key] = (model, mission, s, Fff)  # the objects too: their ids stay theirs while cached
+    return s, Fff
+
+
 class ClosedLoopRollout:
     """A rollout advanced interval by interval, with gains that may change between intervals.
 
@@ -910,15 +965,18 @@ class ClosedLoopRollout:
     >>> traj = r.result()
     """
 
-    def __init__(self, model: StewartModel, mission: Mission, options: SimOptions | None = None, *, record: bool = False, hold_gains: Any = None, **kw: Any):
+    def __init__(
+        self, model: StewartModel, mission: Mission, options: SimOptions | None = None, *, record: bool = False, hold_gains: Any = None,
+        setup_cache: dict | None = None, **kw: Any,
+    ):  # fmt: skip
         self.model = model
         self.options = opts = _options(options, kw)
-        self.setup = s = _setup(model, mission, opts)
+        s, self._Fff = _cached_setup(model, mission, opts, setup_cache)
+        self.setup = s
         self.record = bool(record)
         n = s["n_steps"]
         n_rec = n // s["sample_every"] + 1 if record else 1
         self._rec = [np.zeros((n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6, 6)]
-        self._Fff = _feedforward(model, s, np.array([model.payload]))[0]
         self._acc = new_accumulator()
         self._last_kp: np.ndarray | None = None
         acts = _actuators(opts.actuator, None)
@@ -948,6 +1006,7 @@ class ClosedLoopRollout:
         self.F_cmd = np.empty(6)
         self.k = 0  # coarse steps done
         self._started = False
+        self._kargs_obs: tuple | None = None
         # the kernel's arguments that do not change during the rollout, packed once
         kpar = model.kernel_params()
         lo, hi = model.stroke
@@ -1015,6 +1074,31 @@ class ClosedLoopRollout:
         self._started = True
         self._last_kp = kp6
         self.k = k_stop if int(self._acc[_A_STATUS]) == STATUS_OK else int(round(self._acc[_A_T] / s["dt"]))
+
+    def _advance_observe(self, action: np.ndarray, steps: int, env_args: tuple) -> tuple[int, np.ndarray, np.ndarray]:
+        """The gain-schedule environment's step (:func:`_advance_observe`) on this rollout (not
+        done, ``steps >= 1``; ``env_args`` = ``(c0, span, obs, obs_scale, rate_time, obs_clip,
+        t_end)``, the same tuple every call): returns the action's flags (0; 1: clipped; 2: not
+        finite, nothing done) and the gains."""
+        if self._kargs_obs is None or self._kargs_obs[0] is not env_args:  # the fixed arguments, packed once
+            if self.record:
+                raise ValueError("_advance_observe does not record; use advance() on a recording rollout")
+            c0, span, obs, obs_scale, rate_time, obs_clip, t_end = env_args
+            refL, refdL, refF, refpose, const = self._kargs_mission
+            (dt, sample_every, hold_every, n_fine, n_sub, B, P, legp, mp, Ip, g, lo, hi, A, dnorm, flim, tau, delay, noiseL, noisedL,
+             _, rec, *_, L, dL, F, U) = self._kargs_machine  # fmt: skip
+            fl = np.array([obs_scale, rate_time, obs_clip, t_end, dt, mp, lo, hi, A, tau], dtype=np.float64)
+            it = np.array([const, sample_every, hold_every, n_fine, n_sub, delay], dtype=np.int64)
+            self._kargs_obs = (env_args, (c0, span, obs, fl, it, self.x, self._acc, self._Fhold, self._Lh, self._dLh, self._Ch,
+                                          refL, refdL, refF, refpose, B, P, legp, Ip, g, dnorm, flim, noiseL, noisedL, rec, L, dL, F, U))  # fmt: skip
+        kp, kd = np.empty(6), np.empty(6)
+        k_stop = min(self.k + steps, self.setup["n_steps"])
+        k, flags = _advance_observe(action, kp, kd, self.k, k_stop, self._started, *self._kargs_obs[1])
+        if flags != 2:
+            self.k = k
+            self._started = True
+            self._last_kp = kp
+        return flags, kp, kd
 
     def result(self) -> Trajectory:
         """The :class:`Trajectory` of the rollout so far (metrics final once ``done``)."""

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..gains import _gains_of_valid_action
-from ..simulator import ClosedLoopRollout
+from ..simulator import _A_IAE, _A_STATUS, STATUS_OK, ClosedLoopRollout
 from .base import StewartTaskEnv, check_action
 
 __all__ = ["StewartGainScheduleEnv"]
@@ -85,6 +85,7 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         high = np.concatenate([np.full(12, OBS_CLIP), [1.0], np.full(nf, 1.0)]).astype(np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._rollout: ClosedLoopRollout | None = None
+        self._setup_cache: dict = {}  # the rollouts' references and feed-forward per episode task
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._reset_task(seed)
@@ -92,64 +93,83 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self._last_info = None
         self._cost_so_far = 0.0
         q0 = self.mission.start_pose(self.model)
-        self._L = self.model.inverse_kinematics(q0)
-        self._dL = np.zeros(6)
-        self._F = None
-        self._q = q0
+        self._L0 = self.model.inverse_kinematics(q0)
+        self._q0 = q0
+        # the running cost's operands (task.running_cost, inlined on the hot path)
+        self._w1 = self.task.time_weights.w1
+        self._iae_div = 1.0 if self.task.is_step else self.task.scale
+        obs = np.empty(self.observation_space.shape, np.float32)  # float64 values rounded once, as astype would
+        obs[13:] = self.episode.features
+        self._obs_buf = obs
+        # the compiled step's fixed arguments: the gain box's log terms and the observation's
+        self._step_args = (*self.task.gain_box._log_terms(), obs, self.task.scale, self._rate_time, OBS_CLIP, self.task.t_end)
+        self._write_obs()
         if self.render_mode == "human":
             self.render()
-        return self._obs(), {"payload": self._payload}
+        return obs.copy(), {"payload": self._payload}
 
     def _start_rollout(self, kp: np.ndarray) -> ClosedLoopRollout:
         kw = self._sim_kwargs()
         if kw.get("start") == "hold":
             kw["hold_gains"] = kp
-        return ClosedLoopRollout(self.model, self.mission, **kw)
+        return ClosedLoopRollout(self.model, self.mission, setup_cache=self._setup_cache, **kw)
 
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        a, clipped = check_action(action)
-        kp, kd = _gains_of_valid_action(a, self.task.gain_box)  # checked once, by check_action
-        if self._rollout is None:
-            self._rollout = self._start_rollout(kp)
         r = self._rollout
-        if not r.done:  # (a hold start without an equilibrium fails before the first step)
-            r._advance_checked(kp, kd, self._steps_per_action)
-            self._L, self._dL, self._F, self._q = r.L.copy(), r.dL.copy(), r.F.copy(), r.x[:6].copy()
-        info: dict[str, Any] = {"kp": kp, "kd": kd, "t": r.t, "action_clipped": clipped, "failure": None}
-        if r.done:
+        if r is None or not (type(action) is np.ndarray and action.shape == (12,) and action.dtype.char in "fd"):
+            a, clipped = check_action(action)  # other types and shapes, named errors; the first step
+            if r is None:
+                r = self._rollout = self._start_rollout(_gains_of_valid_action(a, self.task.gain_box)[0])
+        else:
+            a, clipped = action, None
+        if int(r._acc[_A_STATUS]) != STATUS_OK:  # a hold start without an equilibrium fails before the first step
+            kp, kd = _gains_of_valid_action(np.clip(a, -1.0, 1.0).astype(np.float64), self.task.gain_box)
+        else:  # check, map, advance and observe in one compiled call
+            flags, kp, kd = r._advance_observe(a, self._steps_per_action, self._step_args)
+            if flags == 2:
+                check_action(action)  # raises, naming the component
+            if clipped is None:
+                clipped = flags == 1
+        k = r.k
+        info: dict[str, Any] = {"kp": kp, "kd": kd, "t": k * r.setup["dt"], "action_clipped": clipped, "failure": None}
+        failed = int(r._acc[_A_STATUS]) != STATUS_OK
+        if failed or k >= r.setup["n_steps"]:
             info.update(self._episode_info(kp, kd, r.result(), clipped))
             self._last_info = info
             total = info["cost"]
             self._needs_reset = True
         else:
-            total = self.task.running_cost(r.iae)
+            total = self._w1 * float(r._acc[_A_IAE]) / self._iae_div  # task.running_cost's arithmetic
         reward = -(total - self._cost_so_far)
         self._cost_so_far = total
-        terminated = bool(r.failed)
-        truncated = bool(r.done and not r.failed)
         if self.render_mode == "human":
             self.render()
-        return self._obs(), float(reward), terminated, truncated, info
+        return self._obs_buf.copy(), float(reward), failed, self._needs_reset and not failed, info
 
     def _obs(self) -> np.ndarray:
+        """The current observation (a copy)."""
+        return self._obs_buf.copy()
+
+    def _write_obs(self) -> None:
+        """Leg errors, rate errors and elapsed time into the observation buffer (the task
+        features, constant in an episode, were written by reset)."""
         r = self._rollout
         A = self.task.scale
         if r is None or not r._started:
             Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
-            Lr, dLr, t = Lr[0], dLr[0], 0.0
+            Lr, dLr, t, L, dL = Lr[0], dLr[0], 0.0, self._L0, np.zeros(6)
         else:
-            Lr, dLr = r.leg_reference
-            t = r.t
-        out = np.empty(self.observation_space.shape, np.float32)  # float64 values rounded once, as astype would
-        out[:6] = np.minimum(np.maximum((Lr - self._L) / A, -OBS_CLIP), OBS_CLIP)
-        out[6:12] = np.minimum(np.maximum((dLr - self._dL) * self._rate_time / A, -OBS_CLIP), OBS_CLIP)
+            (Lr, dLr), t, L, dL = r.leg_reference, r.t, r.L, r.dL
+        out = self._obs_buf
+        out[:6] = np.minimum(np.maximum((Lr - L) / A, -OBS_CLIP), OBS_CLIP)
+        out[6:12] = np.minimum(np.maximum((dLr - dL) * self._rate_time / A, -OBS_CLIP), OBS_CLIP)
         out[12] = min(1.0, t / self.task.t_end)
-        out[13:] = self.episode.features
-        return out
 
     def _frame_state(self):
-        if self._rollout is None:
+        r = self._rollout
+        if r is None:
             return dict(q=self.mission.start_pose(self.model), F=None, title="start", lines=self._info_lines(None))
-        return dict(q=self._q, F=self._F, title=f"t = {self._rollout.t:.2f} s", lines=self._info_lines(self._last_info))
+        q, F = (r.x[:6].copy(), r.F.copy()) if r._started else (self._q0, None)
+        return dict(q=q, F=F, title=f"t = {r.t:.2f} s", lines=self._info_lines(self._last_info))

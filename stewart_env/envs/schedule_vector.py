@@ -147,17 +147,21 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)
         env_infos: list = [None] * N
-        stepping = [i for i in range(N) if not (self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset[i])]
-        for i in range(N):
-            if i not in stepping:
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            stepping = np.flatnonzero(~self._autoreset)
+            for i in np.flatnonzero(self._autoreset).tolist():
                 self._obs[i], env_infos[i] = self._reset_slot(i, None, None)
-        for i in stepping:
+        else:
+            stepping = np.arange(N)
+        for i in stepping.tolist():
             if self.envs[i]._needs_reset:
                 raise RuntimeError("call reset() before step()")
             if self._rollouts[i] is None:
                 self._start_slot(i, kp[i])
-        st = np.array(stepping, np.int64)
-        live = st[[not self._rollouts[i].done for i in stepping]] if st.size else st
+        st = stepping
+        # the slots still running (a rollout's ``done``, for all of them at once)
+        was_done = (self.ACC[st, sim._A_STATUS] != sim.STATUS_OK) | (self.STARTED[st] & (self.K[st] >= self._n))
+        live = st[~was_done]
         K1 = np.minimum(self.K + self._steps, self._n)
         if live.size:
             s = self._s
@@ -171,29 +175,19 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             )  # fmt: skip
         failed = self.ACC[:, sim._A_STATUS] != sim.STATUS_OK
         dt = self._s["dt"]
-        for i in live.tolist():  # the rollout objects follow their rows (result() reads them)
-            r = self._rollouts[i]
-            r._started = True
-            r._last_kp = kp[i]
-            r.k = int(K1[i]) if not failed[i] else int(round(self.ACC[i, sim._A_T] / dt))
-            self.K[i] = r.k
-            self.CONT[i] = True
-        if live.size:
+        if live.size:  # the rollouts' step counters (a failed one stops at its failure), as arrays
+            self.K[live] = np.where(failed[live], np.rint(self.ACC[live, sim._A_T] / dt).astype(np.int64), K1[live])
+            self.CONT[live] = True
+            self.STARTED[live] = True
             self._observe(live)
-        if self.render_mode is not None:
-            for i in live.tolist():
-                r, env = self._rollouts[i], self.envs[i]
-                env._L, env._dL, env._F, env._q = r.L.copy(), r.dL.copy(), r.F.copy(), r.x[:6].copy()
         live_mask = np.zeros(N, bool)
         live_mask[live] = True
-        for i in stepping:
-            if not live_mask[i]:  # done before this step (a hold start without an equilibrium): the env's own view
-                self._obs[i] = self.envs[i]._obs()
+        for i in stepping[~live_mask[stepping]].tolist():  # done before this step (a hold start without an equilibrium)
+            self._obs[i] = self.envs[i]._obs()
         # running costs for every slot at once: the same operations as task.running_cost
         w = self.task.time_weights.w1
         iae = self.ACC[:, sim._A_IAE]
         total = w * iae / (1.0 if self.task.is_step else self.task.scale)
-        self.STARTED[live] = True
         done = failed | (self.STARTED & (self.K >= self._n))
         step_mask = np.zeros(N, bool)
         step_mask[st] = True
@@ -202,6 +196,9 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         finals: dict[int, dict] = {}
         for i in ending.tolist():
             r, env = self._rollouts[i], self.envs[i]
+            self._sync(i)
+            if live_mask[i]:
+                r._last_kp = kp[i]
             info = {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": r.t, "action_clipped": bool(clipped[i]), "failure": None}
             info.update(env._episode_info(kp[i], kd[i], r.result(), bool(clipped[i])))
             env._last_info = info
@@ -220,7 +217,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             }  # fmt: skip
             self._autoreset = terminated | truncated
             return self._obs.copy(), rewards, terminated, truncated, infos
-        for i in stepping:
+        for i in stepping.tolist():
             info = finals.get(i) or {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": float(t[i]), "action_clipped": bool(clipped[i]), "failure": None}
             if self.autoreset_mode == AutoresetMode.SAME_STEP and (terminated[i] or truncated[i]):
                 final = {"final_obs": self._obs[i].copy(), "final_info": info}
@@ -231,6 +228,12 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         infos = merge_infos(self, env_infos)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _sync(self, i: int) -> None:
+        """Slot ``i``'s rollout object told its step counter (the step keeps them in arrays)."""
+        r = self._rollouts[i]
+        if r is not None:
+            r.k, r._started = int(self.K[i]), bool(self.STARTED[i])
 
     def _all_ideal(self) -> bool:
         """Every slot's actuator is ideal (the kernels then run their specialisation without actuator code)."""
@@ -252,6 +255,8 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self._obs[idx] = np.concatenate([e, ed, tt[:, None], self._features[idx]], axis=1).astype(np.float32)
 
     def render(self):
+        for i in range(self.num_envs):
+            self._sync(i)
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
