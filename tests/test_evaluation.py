@@ -174,18 +174,33 @@ def test_anytime_scores_and_fixed_target_on_a_board(tmp_path):
     """Anytime scores at 100 episodes are what the run had then: for best-so-far tuners the
     training-task cost at 100 episodes is no better than at the end; the ERT table covers every
     learner and the ladder spans the random median to the best cost found."""
-    p = Profile(name="anytime", budget=130, seeds=[0, 1], agents=["cmaes", "random", "ars"], fixed=["paper"], bootstrap_reps=100)
+    p = Profile(name="anytime", budget=130, seeds=[0, 1], agents=["cmaes", "random", "ars", "ars-residual"], fixed=["paper"], bootstrap_reps=100)
     board = run_profile(p, out=str(tmp_path), progress=False, figures=True)
     ent = {e["entry"]: e for e in board["entries"]}
-    for a in ("cmaes", "random", "ars"):
+    for a in ("cmaes", "random", "ars", "ars-residual"):
         assert "100" in ent[a]["anytime"], a
+    # a residual schedule's snapshot is scored by running it: the same cost as the env gives it
+    import gymnasium as gym
+
+    from agents.residual import ResidualSchedule
+
+    run = tmp_path / "runs" / "anytime" / "ars-residual" / "seed-0"
+    snap = json.loads((run / "result.json").read_text())["extra"]["anytime"]["100"]["residual_schedule"]
+    pol, env = ResidualSchedule(**snap), gym.make("StewartGainSchedule-v1")
+    obs, _ = env.reset(seed=0)
+    while True:
+        obs, _, term, trunc, info = env.step(pol.predict(obs)[0])
+        if term or trunc:
+            break
+    sc = json.loads((run / "scores.json").read_text())
+    assert sc["anytime"]["100"][next(iter(sc["scores"]))]["cost"] == info["cost"]
     for a in ("cmaes", "random"):
         for seed in (0, 1):
             sc = json.loads((tmp_path / "runs" / "anytime" / a / f"seed-{seed}" / "scores.json").read_text())
             first = next(iter(sc["scores"]))
             assert sc["anytime"]["100"][first]["cost"] >= sc["scores"][first]["cost"]
     ft = board["fixed_target"]
-    assert set(ft["entries"]) == {"cmaes", "random", "ars"}
+    assert set(ft["entries"]) == {"cmaes", "random", "ars", "ars-residual"}
     assert ft["targets"][0] == pytest.approx(ft["random_median"]) and ft["targets"][-1] == pytest.approx(ft["best_found"])
     assert max(min(ft["entries"][a]["ert"]) for a in ft["entries"]) < np.inf  # the easiest target is reached
     assert (tmp_path / "figures" / "ecdf.png").stat().st_size > 5000
