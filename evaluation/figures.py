@@ -83,24 +83,34 @@ def circle_figures(
     return errs
 
 
+def _style(board: dict, entry: str) -> dict:
+    """A learner's colour and line style, distinct for up to 40 learners and the same in every
+    figure of a board (tab20's ten dark shades, then its ten light ones, then dashed)."""
+    plt = _plt()
+    learners = sorted(e["entry"] for e in board["entries"] if e["kind"] != "fixed")
+    k = learners.index(entry) if entry in learners else 0
+    return {"color": plt.get_cmap("tab20")((2 * k) % 20 + (k // 10) % 2), "ls": "-" if k < 20 else "--", "lw": 1.4}
+
+
 def leaderboard_figures(board: dict, out: str) -> None:
     plt = _plt()
     os.makedirs(out, exist_ok=True)
     # sample efficiency
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 5))
     for e in board["entries"]:
         c = e.get("curve")
         if not c or not c["episodes"]:
             continue
         x = np.array(c["episodes"])
-        ax.plot(x, c["iqm"], label=e["entry"])
-        ax.fill_between(x, c["ci_low"], c["ci_high"], alpha=0.2)
+        st = _style(board, e["entry"])
+        ax.plot(x, c["iqm"], label=e["entry"], **st)
+        ax.fill_between(x, c["ci_low"], c["ci_high"], alpha=0.15, color=st["color"])
     for e in board["entries"]:
         if e["kind"] == "fixed":
             ax.axhline(e["training_cost"]["iqm"]["value"], ls=":", lw=1, color="0.4")
             ax.text(ax.get_xlim()[1] if ax.lines else 1, e["training_cost"]["iqm"]["value"], f" {e['entry']}", fontsize=7, va="center")
     ax.set(xlabel="episodes", ylabel="best cost so far (IQM over seeds, 95 % CI)", title="Sample efficiency on the training task", yscale="log")
-    ax.legend()
+    ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(out, "sample_efficiency.png"), dpi=110)
     plt.close(fig)
@@ -112,7 +122,7 @@ def leaderboard_figures(board: dict, out: str) -> None:
         for e in board["entries"]:
             d = ft["entries"].get(e["entry"])
             if d is not None:
-                ax.step(x, d["ecdf"], where="post", label=e["entry"])
+                ax.step(x, d["ecdf"], where="post", label=e["entry"], **_style(board, e["entry"]))
         ax.set(xscale="log", xlabel="episodes", ylabel="fraction of (run, target) pairs reached", ylim=(0, 1.02),
                title=f"Runtime ECDF, {len(ft['targets'])} targets from {ft['random_median']:.3f} to {ft['best_found']:.3f}")
         ax.legend(fontsize=7)
@@ -125,7 +135,8 @@ def leaderboard_figures(board: dict, out: str) -> None:
     y = np.arange(len(names))
     for k, e in enumerate(board["entries"]):
         vals = [e["per_mission"][n]["normalised_cost"] for n in names]
-        ax.scatter(vals, y + 0.08 * (k - len(board["entries"]) / 2), s=18, label=e["entry"])
+        ax.scatter(vals, y + 0.08 * (k - len(board["entries"]) / 2), s=18, label=e["entry"], color=plt.get_cmap("tab20")((2 * k) % 20 + (k // 10) % 2),
+                   marker="o" if k < 20 else "s")  # fmt: skip
     ax.axvline(1.0, color="k", lw=0.8, ls="--")
     ax.set_yticks(y, names, fontsize=8)
     ax.invert_yaxis()

@@ -145,6 +145,7 @@ REQUIRED = ("agent", "seed", "budget", "episodes_used", "kp", "kd", "cost", "wal
         ("midrange", 1, []),
         ("ppo", 70, ["--config", "PPO"]),
         ("ppo-schedule", 4, ["--config", "PPO", "--env-kwargs", '{"control_interval": 0.05}']),
+        ("ars-residual", 120, []),
     ],
 )
 def test_cli_end_to_end(tmp_path, agent, budget, extra):
