@@ -45,7 +45,7 @@ import numpy as np
 from .ars import ARS, _ARSState, _Stats
 from .base import RunState
 from .cmaes import CMAAskTell, cma_ask_tell
-from .evaluator import Evaluator
+from .evaluator import Evaluator, _freeze
 
 __all__ = ["ResidualARS", "ResidualSchedule", "FEATURES"]
 
@@ -85,7 +85,7 @@ class ResidualSchedule:
 class _ResidualState(_ARSState):
     #: the fixed-gain stage's pycma object (None once the stage is over, or with base_action)
     cma: CMAAskTell | None = None
-    #: episodes of the fixed-gain stage
+    #: episodes planned for the fixed-gain stage (it ends with the generation that reaches them)
     base_budget: int = 0
     #: the fixed gains (actions) the residual is added to, and their cost
     base_action: np.ndarray | None = None
@@ -127,8 +127,9 @@ class ResidualARS(ARS):
     def _pd_evaluator(self, evaluator) -> Evaluator:
         """A StewartPD-v1 evaluator of the same task that shares the run's episode counter."""
         kw = {k: v for k, v in evaluator.env_kwargs.items() if k != "control_interval"}
-        if getattr(self, "_pd_cache", (None,))[0] != evaluator.seed:
-            self._pd_cache = (evaluator.seed, Evaluator("StewartPD-v1", kw, seed=evaluator.seed))
+        key = (evaluator.seed, _freeze(kw))
+        if getattr(self, "_pd_cache", (None,))[0] != key:
+            self._pd_cache = (key, Evaluator("StewartPD-v1", kw, seed=evaluator.seed))
         pd = self._pd_cache[1]
         pd.episodes, pd.sim_time_s = evaluator.episodes, evaluator.sim_time_s
         return pd
