@@ -124,8 +124,8 @@ class StewartGainScheduleEnv(StewartTaskEnv):
                 r = self._rollout = self._start_rollout(_gains_of_valid_action(a, self.task.gain_box)[0])
         else:
             a, clipped = action, None
-        if int(r._acc[_A_STATUS]) != STATUS_OK:  # a hold start without an equilibrium fails before the first step
-            kp, kd = _gains_of_valid_action(np.clip(a, -1.0, 1.0).astype(np.float64), self.task.gain_box)
+        if int(r._acc[_A_STATUS]) != STATUS_OK:  # a hold start without an equilibrium fails before the first step (a is checked)
+            kp, kd = _gains_of_valid_action(a, self.task.gain_box)
         else:  # check, map, advance and observe in one compiled call
             flags, kp, kd = r._advance_observe(a, self._steps_per_action, self._step_args)
             if flags == 2:

@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import simulator as sim
-from ..gains import action_to_gains
+from ..gains import _gains_of_valid_action
 from .gain_schedule import OBS_CLIP, StewartGainScheduleEnv
 from .vector import merge_infos, seed_list
 
@@ -137,7 +137,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             i, c = np.argwhere(bad)[0]
             raise ValueError(f"actions must be finite; actions[{i}, {c}] = {a[i, c]}")
         clipped = np.any(np.abs(a) > 1.0, axis=1)
-        kp, kd = action_to_gains(np.clip(a, -1.0, 1.0), self.task.gain_box)
+        kp, kd = _gains_of_valid_action(np.clip(a, -1.0, 1.0), self.task.gain_box)  # checked above
         return kp, kd, clipped
 
     def step(self, actions: Any):
