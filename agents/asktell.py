@@ -29,7 +29,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .base import RunState, Tuner
+from .base import RunState, Tuner, TunerError
 
 __all__ = ["AskTellTuner", "CallbackAskTell", "check_actions"]
 
@@ -86,14 +86,27 @@ class AskTellTuner(Tuner):
         kw = dict(self.config, seed=int(seed))
         if self._takes_budget:
             kw["budget"] = int(budget)
+        fname = getattr(self.factory, "__qualname__", None) or getattr(self.factory, "value", None) or repr(self.factory)
         try:
             obj = self.factory(**kw)
         except TypeError as e:
-            raise ValueError(f"{self.name}: the factory {getattr(self.factory, '__qualname__', self.factory)!r} refused options {sorted(kw)}: {e}") from None
+            raise ValueError(f"{self.name}: the factory {fname!r} refused options {sorted(kw)}: {e}") from None
+        except ValueError as e:  # a bad option value, named by the factory
+            msg = str(e)
+            raise ValueError(msg if msg.startswith(f"{self.name}:") else f"{self.name}: {msg}") from None
+        except Exception as e:  # noqa: BLE001 - a plugin's own failure, named
+            raise TunerError(f"{self.name}: its factory {fname!r} raised {type(e).__name__}: {e}") from e
         for m in ("ask", "tell"):
             if not callable(getattr(obj, m, None)):
                 raise TypeError(f"{self.name}: the factory returned {type(obj).__name__}, which has no {m}() method")
         return obj
+
+    def _call(self, what: str, f: Callable[..., Any], *args: Any) -> Any:
+        """``f(*args)``, a call into the ask/tell object; its exception is named (tuner and call)."""
+        try:
+            return f(*args)
+        except Exception as e:  # noqa: BLE001 - a plugin's own failure, named
+            raise TunerError(f"{self.name}: {what} raised {type(e).__name__}: {e}") from e
 
     def finalize(self, state: RunState, evaluator, budget: int) -> None:
         close = getattr(state.algo, "close", None)  # threads of callback optimisers end with the run
@@ -109,8 +122,10 @@ class AskTellTuner(Tuner):
         if state.pending is not None:  # finish the batch a smaller budget cut short
             raw, done = state.pending
         else:
-            raw = obj.ask()
+            raw = self._call("ask()", obj.ask)
             if np.size(raw) == 0:  # the optimiser has finished
+                if state.episodes == 0:
+                    raise TunerError(f"{self.name}: its first ask() returned an empty batch, so no episode was evaluated")
                 state.done = True
                 return
             done = []
@@ -122,7 +137,7 @@ class AskTellTuner(Tuner):
         state.record(costs, A, infos, state.wall_time_s)
         done = done + [float(c) for c in costs]
         if len(done) == len(X):
-            obj.tell(raw, np.asarray(done, dtype=float))
+            self._call("tell()", obj.tell, raw, np.asarray(done, dtype=float))
             state.pending = None
         else:  # the budget ends inside the batch: its costs are kept, told on a resume
             state.pending = (raw, done)

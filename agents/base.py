@@ -15,7 +15,12 @@ from stewart_env.io import atomic_json, atomic_write, json_safe
 
 from .evaluator import Evaluator
 
-__all__ = ["TuneResult", "RunState", "Tuner", "ANYTIME_BUDGETS", "atomic_write", "atomic_json"]
+__all__ = ["TuneResult", "RunState", "Tuner", "TunerError", "ANYTIME_BUDGETS", "atomic_write", "atomic_json"]
+
+
+class TunerError(RuntimeError):
+    """A tuner's own code failed (a plugin's factory, ask() or tell() raised, it asked nothing, it
+    exited, or its state cannot be saved); the message names the tuner, the call and the cause."""
 
 #: budgets (episodes) at which a run keeps what it would deliver then, for the anytime scores
 ANYTIME_BUDGETS = (100, 300, 1000, 3000)
@@ -92,15 +97,14 @@ def _anytime(state: RunState) -> dict:
 
 
 def load_checkpoint(path: str) -> dict:
-    """The saved run at ``path``; an unreadable file raises ``ValueError`` naming it."""
-    try:
-        with open(path, "rb") as f:
-            saved = pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError, ValueError) as e:
-        raise ValueError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it or start the run again with overwrite") from None
-    if not isinstance(saved, dict) or "state" not in saved:
-        raise ValueError(f"checkpoint {path} is not a stewart-gym run checkpoint")
-    return saved
+    """The saved run at ``path`` as ``{"agent", "seed", "env_kwargs", "tasks", "config", "state"}``
+    (see :mod:`agents.checkpoint`); an unreadable file raises ``ValueError`` naming it. The state
+    is unpickled only after its digest is checked: callers that must check the run's identity
+    first use :func:`agents.checkpoint.read_header`."""
+    from . import checkpoint as ck
+
+    header = ck.read_header(path)
+    return {**header["identity"], "state": ck.load_state(path, RunState)}
 
 
 class Tuner:
@@ -177,7 +181,9 @@ class Tuner:
         if resume:
             if not checkpoint or not os.path.exists(checkpoint):
                 raise FileNotFoundError(f"cannot resume: no checkpoint at {checkpoint!r}; run without resume to start afresh")
-            saved = load_checkpoint(checkpoint)
+            from . import checkpoint as ck
+
+            saved = ck.read_header(checkpoint)["identity"]  # data only: nothing is unpickled before the identity matches
             diffs = [
                 f"{key}: checkpoint {json_safe(was)!r}, now {json_safe(now)!r}"
                 for key, was, now in (("agent", saved.get("agent"), self.name), ("seed", saved.get("seed"), seed),
@@ -188,7 +194,7 @@ class Tuner:
             ]
             if diffs:
                 raise ValueError(f"checkpoint {checkpoint} belongs to another run configuration; " + "; ".join(diffs))
-            state = saved["state"]
+            state = ck.load_state(checkpoint, RunState)
             if budget < state.episodes:
                 raise ValueError(f"cannot resume {checkpoint} with budget {budget}: the run has already used {state.episodes} episodes")
             evaluator.episodes = state.episodes
@@ -219,12 +225,20 @@ class Tuner:
         return self.result(state, seed, budget, evaluator)
 
     def save(self, path: str, state: RunState, seed: int, evaluator: Evaluator) -> None:
-        payload = {"agent": self.name, "seed": seed, "env_kwargs": evaluator.env_kwargs, "tasks": evaluator.tasks, "config": self.config, "state": state}
-        atomic_write(path, pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
+        from . import checkpoint as ck
+
+        identity = {"agent": self.name, "seed": seed, "env_kwargs": json_safe(evaluator.env_kwargs), "tasks": json_safe(evaluator.tasks), "config": json_safe(self.config)}
+        try:
+            ck.save(path, identity, state)
+        except (TypeError, AttributeError, pickle.PicklingError) as e:
+            raise TunerError(
+                f"{self.name}: its state cannot be saved in a checkpoint ({type(e).__name__}: {e}); a tuner's state must be picklable "
+                "(no threads, locks or open files: see agents.asktell.CallbackAskTell for optimisers that run in a thread)"
+            ) from None
 
     def result(self, state: RunState, seed: int, budget: int, evaluator: Evaluator) -> TuneResult:
         if state.best_action is None:
-            raise RuntimeError(f"{self.name}: no episode was evaluated")
+            raise TunerError(f"{self.name}: no episode was evaluated (its first ask() returned an empty batch, or its run ended before any episode)")
         kp, kd = action_to_gains(np.clip(state.best_action, -1, 1), evaluator.gain_box)
         return TuneResult(
             agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,

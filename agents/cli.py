@@ -16,7 +16,9 @@ import os
 import sys
 from typing import Any
 
-from stewart_env.io import LockedError, atomic_json, atomic_write, dir_lock, json_safe
+from stewart_env.io import LockedError, atomic_json, atomic_write, dir_lock, json_safe, seed_arg
+
+from .base import TunerError
 
 def __getattr__(name: str):
     if name == "AGENTS":  # every registered tuner, third-party entry points included
@@ -74,6 +76,9 @@ def _load_config(path: str | None, agent: str) -> dict:
         raise ValueError(f"config {path}: must be a mapping of option names to values, got {type(data).__name__}")
     return data.get(agent, data)
 
+
+#: the exit status of a run whose best episode failed (result and gains are written, with the failure)
+EXIT_FAILED_RUN = 5
 
 RUN_FILES = ("result.json", "checkpoint.pkl", "history.jsonl", "policy.zip")
 
@@ -142,11 +147,16 @@ def _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backe
             budget, seed, env_kwargs=env_kwargs, backend=backend, address=address, checkpoint=ckpt,
             resume=resume, on_iteration=on_iteration, stop_after=stop_after, tasks=tasks,
         )  # fmt: skip
+    except SystemExit as e:  # a tuner (or a library it calls) exiting is its failure, never a quiet exit 0
+        raise TunerError(f"{agent}: the tuner raised SystemExit({e.code!r}) during its run; no result was written") from None
     finally:
         if bar is not None:
             bar.close()
     data = res.to_json()
     data["backend"] = backend
+    # why the delivered answer's best episode failed (None when it did not): a run must never hand
+    # out gains whose every rollout failed without saying so
+    data["failure"] = (data.get("extra", {}).get("best_info") or {}).get("failure")
     # the history file ends as the result's history (a final step may add to it after the last iteration)
     atomic_write(hist_path, "".join(json.dumps(json_safe(h), allow_nan=False) + "\n" for h in res.history).encode())
     if stop_after is None:
@@ -165,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap.add_argument("agent", metavar="AGENT", help="a registered tuner: " + ", ".join(registry.names()))
     ap.add_argument("--budget", type=int, required=True, help="episodes (closed-loop simulations)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=seed_arg, default=0, help="the run's seed, an integer in [0, 2**32 - 1]")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.pkl (same agent, seed, options, environment)")
     ap.add_argument("--overwrite", action="store_true", help="start again in a DIR that already holds a run")
@@ -202,12 +212,18 @@ def main(argv: list[str] | None = None) -> int:
             a.agent, a.budget, a.seed, a.out, resume=a.resume, overwrite=a.overwrite, config=_load_config(a.config, a.agent),
             env_kwargs=env_kwargs, backend=a.backend, address=a.address, progress=not a.no_progress,
         )  # fmt: skip
-    except (ValueError, TypeError, OSError, LockedError) as e:
+    except (ValueError, TypeError, OSError, LockedError, TunerError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except ImportError as e:
         print(f"error: {e}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:
+        print(f"interrupted: {a.agent} seed {a.seed} stopped; {os.path.join(a.out, 'checkpoint.pkl')} holds its last iteration (--resume continues it)", file=sys.stderr)
+        return 130
     print(f"{a.agent} seed {a.seed}: cost {data['cost']:.6f} after {data['episodes_used']} episodes "
           f"({data['wall_time_s']:.1f} s) -> {os.path.join(a.out, 'result.json')}")
+    if data.get("failure"):
+        print(f"error: the best episode of {a.agent} seed {a.seed} failed ({data['failure']}); its result.json records the failure", file=sys.stderr)
+        return EXIT_FAILED_RUN
     return 0

@@ -26,7 +26,12 @@ def cma_options(seed: int, salt: int, tolfun: float, popsize: int | None) -> dic
         "tolfun": tolfun,
     }
     if popsize is not None:
+        if isinstance(popsize, bool) or not isinstance(popsize, (int, np.integer)) or popsize < 2:
+            raise ValueError(f"popsize must be an integer >= 2 (candidates per generation), got {popsize!r}")
         opts["popsize"] = int(popsize)
+    for k, v in (("tolfun", tolfun),):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            raise ValueError(f"{k} must be a finite number >= 0, got {v!r}")
     return opts
 
 
@@ -52,7 +57,15 @@ class CMAAskTell:
 def cma_ask_tell(seed: int, sigma0: float = 0.5, x0=None, popsize: int | None = None, tolfun: float = 1e-11) -> CMAAskTell:
     """The ``cmaes`` entry: pycma from the centre of the box (or ``x0``) with ``sigma0``."""
     x = np.zeros(12) if x0 is None else np.asarray(x0, float)
-    return CMAAskTell(x, sigma0, cma_options(seed, 2, tolfun, popsize))
+    if isinstance(sigma0, bool) or not isinstance(sigma0, (int, float)) or not 0 < sigma0 <= 2:
+        raise ValueError(f"cmaes: sigma0 must be a number in (0, 2] (the box is [-1, 1]), got {sigma0!r}")
+    if x.shape != (12,) or not np.all(np.abs(x) <= 1):
+        raise ValueError(f"cmaes: x0 must be 12 numbers in [-1, 1], got {x0!r}")
+    try:
+        opts = cma_options(seed, 2, tolfun, popsize)
+    except ValueError as e:
+        raise ValueError(f"cmaes: {e}") from None
+    return CMAAskTell(x, sigma0, opts)
 
 
 class CMAES(AskTellTuner):

@@ -87,7 +87,8 @@ class Evaluator:
 
     ``tasks`` (a list of argument dicts, each applied over ``env_kwargs``) scores every action on
     each of those tasks and returns the mean cost: one evaluation of a gain set on the whole set
-    counts as one episode of the budget. Its info is the first task's, with ``task_costs``.
+    counts as one episode of the budget. Its info is the first task's, with ``task_costs``,
+    ``task_failures`` (each task's failure or None) and ``failure`` (the first task that failed).
     """
 
     def __init__(
@@ -168,7 +169,11 @@ class Evaluator:
         if self.tasks is None:
             return per_task[0]
         C = np.array([c for c, _ in per_task])  # (tasks, n)
-        infos = [dict(per_task[0][1][i], task_costs=C[:, i].tolist()) for i in range(n)]
+        infos = []
+        for i in range(n):
+            fails = [per_task[j][1][i].get("failure") for j in range(len(per_task))]
+            why = next((f"task {j} {self.tasks[j]!r}: {f}" for j, f in enumerate(fails) if f), None)
+            infos.append(dict(per_task[0][1][i], task_costs=C[:, i].tolist(), task_failures=fails, failure=why))
         return C.mean(axis=0), infos
 
     def _evaluate_one(self, frozen: tuple, actions: np.ndarray, first: int) -> tuple[np.ndarray, list[dict]]:

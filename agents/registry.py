@@ -17,6 +17,7 @@ the attributes ``stewart_gym_description`` and ``stewart_gym_extra`` (the pip ex
 from __future__ import annotations
 
 import importlib
+import warnings
 from dataclasses import dataclass
 from importlib import metadata
 from typing import Any, Callable
@@ -126,10 +127,17 @@ def _load_entry_points() -> None:
         return
     _LOADED_ENTRY_POINTS = True
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name in _REGISTRY:
-            continue  # a built-in name wins; the distribution's tuner is ignored
         dist = getattr(ep, "dist", None)
         src = f"{dist.name} {dist.version}" if dist is not None else "an installed distribution"
+        if ep.name in _REGISTRY:  # a registered name wins; the distribution's tuner is ignored, loudly
+            if _REGISTRY[ep.name].source != f"entry point {ep.value} ({src})":
+                warnings.warn(
+                    f"the {ENTRY_POINT_GROUP} entry point {ep.name!r} = {ep.value} of {src} is ignored: {ep.name!r} is already "
+                    f"registered (from {_REGISTRY[ep.name].source}); the distribution must give its tuner another name",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            continue
         _REGISTRY[ep.name] = TunerSpec(ep.name, _EntryPointTarget(ep), protocol="ask-tell", source=f"entry point {ep.value} ({src})",
                                        description=f"third-party tuner from {src}")  # fmt: skip
 
@@ -145,9 +153,14 @@ class _EntryPointTarget:
     def _load(self):
         if self._f is None:
             mod, _, attr = self.value.partition(":")
-            obj: Any = importlib.import_module(mod.strip())
-            for part in attr.strip().split("."):
-                obj = getattr(obj, part)
+            try:
+                obj: Any = importlib.import_module(mod.strip())
+                for part in attr.strip().split("."):
+                    obj = getattr(obj, part)
+            except ImportError as e:
+                raise ImportError(f"tuner {self.name!r}: its entry point {self.value} names module {e.name or mod.strip()!r}, which cannot be imported ({e})") from None
+            except AttributeError:
+                raise ImportError(f"tuner {self.name!r}: its entry point {self.value} names {attr.strip()!r}, which module {mod.strip()!r} does not have") from None
             self._f = obj
         return self._f
 

@@ -26,7 +26,9 @@ import os
 import sys
 import numpy as np
 
-from stewart_env.io import LockedError, atomic_json, atomic_savefig, atomic_write
+from stewart_env.io import LockedError, atomic_json, atomic_savefig, atomic_write, seed_arg
+
+from .base import TunerError
 
 __all__ = ["tune", "robust_tasks", "write_report", "main"]
 
@@ -62,9 +64,11 @@ def tune(
     config: dict | None = None,
     progress: bool = True,
     figures: bool = True,
+    control_period: float | None = None,
 ) -> dict:
     """Tune ``machine`` with ``agent`` and write the gains and the report under ``out``; returns
-    the contents of ``gains.json``."""
+    the contents of ``gains.json``. ``control_period`` (s) samples the controller (default: the
+    machine file's ``[controller]`` table; a continuous PD without one)."""
     from stewart_env.machine import load_machine
 
     from .cli import run_agent
@@ -73,7 +77,9 @@ def tune(
         raise ValueError(f"stewart-tune: agent must be a tuner that returns gains, one of {gain_tuners()}; got {agent!r}")
     spec = _machine_arg(machine)
     mach = load_machine(spec)
-    env_kwargs = {"machine": spec}
+    env_kwargs: dict = {"machine": spec}
+    if control_period is not None:
+        env_kwargs["control_period"] = float(control_period)
     tasks = robust_tasks(mach) if robust else None
     run_dir = os.path.join(out, "run")
     res = run_agent(agent, budget, seed, run_dir, resume=resume, overwrite=overwrite, config=config, env_kwargs=env_kwargs, progress=progress, tasks=tasks)
@@ -91,6 +97,10 @@ def tune(
         "kd": [float(v) for v in res["kd"]],
         "units": {"kp": "N/m", "kd": "N s/m"},
         "gain_box": mach.gains.to_dict(),
+        # why the best rollout failed (None when it did not): such gains are not fit for a controller
+        "failure": res.get("failure"),
+        # the sampled controller's period (s) the gains were tuned for; None: a continuous PD
+        "control_period": env_kwargs.get("control_period", mach.control_period),
     }
     atomic_json(os.path.join(out, "gains.json"), gains)
     atomic_write(os.path.join(out, "gains.toml"), gains_toml(gains).encode())
@@ -98,13 +108,31 @@ def tune(
     return gains
 
 
+def _toml_string(v: str) -> str:
+    """``v`` as a TOML basic string (every control character escaped), so any machine name parses."""
+    return json.dumps(str(v), ensure_ascii=False)
+
+
+def _comment(v: str) -> str:
+    """``v`` fit for a one-line TOML comment: control characters (a newline would end the comment
+    and leave the rest as TOML) written as escapes."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in str(v))
+
+
 def gains_toml(g: dict) -> str:
+    """``gains.toml``: the machine, the agent and the cost as keys, then one ``[[leg]]`` table per
+    leg; it parses back to the same numbers (floats written with ``repr``)."""
     lines = [
-        f"# PD gains of {g['machine']} from stewart-tune ({g['agent']}, seed {g['seed']}, {g['episodes_used']} episodes;",
+        f"# PD gains of {_comment(g['machine'])} from stewart-tune ({_comment(g['agent'])}, seed {g['seed']}, {g['episodes_used']} episodes;",
         f"# {g['objective']}: {g['cost']:.6g}). Kp in N/m, Kd in N s/m; leg i runs from base joint i to platform joint i.",
     ]
+    if g.get("failure"):
+        lines.append(f"# FAILED: the best rollout failed ({_comment(g['failure'])}); do not use these gains on a machine.")
+    lines += [f"machine = {_toml_string(g['machine'])}", f"agent = {_toml_string(g['agent'])}", f"cost = {float(g['cost'])!r}"]
+    if g.get("failure"):
+        lines.append(f"failure = {_toml_string(g['failure'])}")
     for i, (kp, kd) in enumerate(zip(g["kp"], g["kd"]), start=1):
-        lines += ["", "[[leg]]", f"index = {i}", f"kp = {kp!r}", f"kd = {kd!r}"]
+        lines += ["", "[[leg]]", f"index = {i}", f"kp = {float(kp)!r}", f"kd = {float(kd)!r}"]
     return "\n".join(lines) + "\n"
 
 
@@ -150,7 +178,8 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     action = machine.gains.to_action(kp, kd)
 
     def episode(**kw):
-        env = gym.make("StewartPD-v1", machine=spec, **kw)
+        cp = {"control_period": gains["control_period"]} if gains.get("control_period") is not None else {}
+        env = gym.make("StewartPD-v1", machine=spec, **cp, **kw)
         env.reset(seed=0)
         info = env.step(action)[4]
         u = env.unwrapped
@@ -249,6 +278,11 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
 
     lim = "ideal (no limit)" if limit is None else f"{limit:.6g} N"
     L = [f"# Gains for {machine.name}", ""]
+    fail = gains.get("failure") or step_info.get("failure")
+    if fail:  # the report leads with it: these gains are not fit for a controller
+        L += [f"> **FAILED: the best rollout of the tuning failed ({fail}).** The gains below did not complete the task; "
+              "the cost is the failure penalty, not a measure of the response. Do not put them on a machine: widen the gain box, "
+              "check the machine file (masses, force limit, time scale) or raise the budget.", ""]  # fmt: skip
     if machine.description:
         L += [machine.description + ".", ""]
     L += [f"Tuned by `{gains['agent']}` (seed {gains['seed']}, {gains['episodes_used']} episodes of {gains['budget']}) on "
@@ -265,7 +299,10 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     L += ["", "The same gains as a controller snippet: `gains.toml`; with units and provenance: `gains.json`.", ""]
     L += ["## Step response", "",
           f"Every leg stepped by {_fmt_len(A, S)} from home over {step_env.task.t_end:g} s; the band is +-2 % of the step around the final value "
-          f"(the settling criterion of the cost). Cost {step_info['cost']:.6g} (error integral {step_info['iae_term']:.4g}, settling time {step_info['time_term']:.4g}).",
+          f"(the settling criterion of the cost). Cost {step_info['cost']:.6g}: the terms of eq. 16 are the weighted error integral "
+          f"{step_info['iae_term']:.4g}, the weighted time term {step_info['time_term']:.4g} and the failure penalty {step_info['penalty']:.4g} "
+          f"(terms of the cost, not a settling time: each leg's settling time is in the table)."
+          + (f" **Failure: {step_info['failure']}.**" if step_info.get("failure") else ""),
           "", "| leg | overshoot | settling time (s) | steady-state error | peak force (N) | limit |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for m in legs:
         sse = f"{_fmt_len(m['steady_state_error'], S)} ({100 * m['steady_state_error'] / A:.2f} % of the step)"
@@ -299,12 +336,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("machine", help="a shipped machine name or the path of a machine file")
     ap.add_argument("--agent", default="cmaes", help="a registered tuner that returns gains: " + ", ".join(gain_tuners()))
     ap.add_argument("--budget", type=int, default=1000, help="episodes (gain sets evaluated; with --robust each on the whole set)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=seed_arg, default=0, help="the run's seed, an integer in [0, 2**32 - 1]")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--robust", action="store_true", help="tune on the step and the circle, without payload and at half the payload range, at once")
     ap.add_argument("--resume", action="store_true", help="continue DIR/run (also with a larger --budget)")
     ap.add_argument("--overwrite", action="store_true", help="start again in a DIR that holds a run")
     ap.add_argument("--config", help="tuner options (YAML/TOML/JSON)")
+    ap.add_argument("--control-period", type=float, metavar="SECONDS",
+                    help="sample the PD controller at this period (default: the machine file's [controller] control_period; needed by a noisy or delayed [sensor])")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-figures", action="store_true", help="write report.md without the PNG figures")
     a = ap.parse_args(argv)
@@ -312,19 +351,27 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--budget must be >= 1, got {a.budget}")
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
-    from .cli import _load_config
+    from .cli import EXIT_FAILED_RUN, _load_config
 
     try:
         g = tune(
             a.machine, agent=a.agent, budget=a.budget, seed=a.seed, out=a.out, robust=a.robust, resume=a.resume,
             overwrite=a.overwrite, config=_load_config(a.config, a.agent), progress=not a.no_progress, figures=not a.no_figures,
+            control_period=a.control_period,
         )  # fmt: skip
-    except (ValueError, TypeError, OSError, LockedError) as e:
+    except (ValueError, TypeError, OSError, LockedError, TunerError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"interrupted: {os.path.join(a.out, 'run')} holds the last iteration (--resume continues it)", file=sys.stderr)
+        return 130
     except ImportError as e:
         print(f"error: {e}", file=sys.stderr)
         return 3
+    if g.get("failure"):
+        print(f"error: {g['machine']}: the best rollout of {g['episodes_used']} episodes failed ({g['failure']}); "
+              f"{os.path.join(a.out, 'gains.json')} and report.md record the failure; these gains are not fit for a controller", file=sys.stderr)
+        return EXIT_FAILED_RUN
     print(f"{g['machine']}: cost {g['cost']:.6g} after {g['episodes_used']} episodes -> {os.path.join(a.out, 'gains.json')}, "
           f"{os.path.join(a.out, 'gains.toml')}, {os.path.join(a.out, 'report.md')}")
     print(json.dumps({"kp": g["kp"], "kd": g["kd"]}))

@@ -7,6 +7,8 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> int:
+    from stewart_env.io import seed_arg
+
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "paper-figures":
         from .reproduction import main as repro
@@ -21,9 +23,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--address", help="Ray cluster address (with --backend ray)")
     ap.add_argument("--workers", type=int, help="local processes or Ray CPUs (default: the profile's)")
     ap.add_argument("--budget", type=int, help="override the profile's budget")
-    ap.add_argument("--seeds", type=int, nargs="+", help="override the profile's seeds")
+    ap.add_argument("--seeds", type=seed_arg, nargs="+", help="override the profile's seeds (integers in [0, 2**32 - 1])")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--overwrite", action="store_true", help="replace the board of another profile in --out (default: refuse)")
     ap.add_argument("--rerun-stale", action="store_true", help="rerun finished runs whose budget, options or task differ from the profile's (default: refuse)")
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
@@ -47,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
             a.out = "results" if prof.name == "paper" else os.path.join("results", prof.name)
         board = run_profile(
             prof, a.out, backend=a.backend, address=a.address, workers=a.workers, progress=not a.no_progress,
-            figures=not a.no_figures, rerun_stale=a.rerun_stale,
+            figures=not a.no_figures, rerun_stale=a.rerun_stale, overwrite=a.overwrite,
         )  # fmt: skip
     except (ValueError, TypeError, OSError, LockedError) as e:
         print(f"error: {e}", file=sys.stderr)

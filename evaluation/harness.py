@@ -324,7 +324,9 @@ def _job_in_process(args) -> dict:
     parent can stop the others and name it)."""
     try:
         return run_job(*args)
-    except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
+    except BaseException as e:  # noqa: BLE001 - reported to the parent, which raises it
+        # every BaseException: a tuner's SystemExit or KeyboardInterrupt would otherwise end the
+        # worker without a result, and the pool would wait for it for ever
         import traceback
 
         return {"agent": args[0], "seed": args[1], "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
@@ -371,8 +373,12 @@ def run_profile(
     max_jobs: int | None = None,
     figures: bool = True,
     rerun_stale: bool = False,
+    overwrite: bool = False,
 ) -> dict:
     """Run every pending job of ``profile``, then write the leaderboard under ``out``.
+
+    An ``out`` that holds the board of another profile (another name) is refused, naming both,
+    unless ``overwrite``: one board never silently replaces another.
 
     A finished run is reused only when its recorded budget, options and training task are the
     profile's; otherwise the call refuses, naming the difference, or (``rerun_stale``) runs it
@@ -393,21 +399,55 @@ def run_profile(
     elif backend != "local":
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     with dir_lock(out, "leaderboard"):
+        if not overwrite:
+            other = board_profile_name(out)
+            if other is not None and other != profile.name:
+                raise ValueError(
+                    f"{out} holds the leaderboard of profile {other!r}; this is profile {profile.name!r}: use another --out, "
+                    f"or pass --overwrite to replace that board (its runs under {os.path.join(out, 'runs', other)} are kept)"
+                )
         return _run_profile_locked(profile, out, backend, address, workers, progress, max_jobs, figures, rerun_stale)
+
+
+def board_profile_name(out: str) -> str | None:
+    """The profile name of the leaderboard written in ``out`` (None when there is none); an
+    unreadable ``leaderboard.json`` raises ValueError naming it."""
+    path = os.path.join(out, "leaderboard.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            name = json.load(f)["profile"]["name"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path} is not a readable leaderboard ({type(e).__name__}: {e}); move it away or pass --overwrite") from None
+    return str(name)
+
+
+def read_run_json(path: str) -> dict:
+    """A run's ``result.json`` or ``scores.json``; a missing, unreadable or corrupt file raises
+    ValueError naming it and what to do (a run's files are written atomically, so a corrupt one
+    was damaged afterwards)."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path} is unreadable or corrupt ({type(e).__name__}: {e}); delete it (or its run directory) to run that job again") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} is corrupt: expected a JSON object, got {type(data).__name__}; delete it to run that job again")
+    return data
 
 
 def _rescore_if_needed(d: str, suite: str) -> None:
     """A reused run whose scores lack a metric or a mission of the current suite (recorded by an
     older version) is scored again from its result: the tuning is not repeated."""
-    with open(os.path.join(d, "scores.json")) as f:
-        sc = json.load(f)
-    with open(os.path.join(d, "result.json")) as f:
-        machine = (json.load(f).get("env_kwargs") or {}).get("machine")
+    sc = read_run_json(os.path.join(d, "scores.json"))
+    result = read_run_json(os.path.join(d, "result.json"))
+    machine = (result.get("env_kwargs") or {}).get("machine")
     names = [n for n, _, _ in suite_for(suite, machine)]
+    if not isinstance(sc.get("scores"), dict):
+        raise ValueError(f"{os.path.join(d, 'scores.json')} is corrupt: it has no scores table; delete it to score that run again")
     if all(n in sc["scores"] and all(m in sc["scores"][n] for m in METRICS) for n in names):
         return
-    with open(os.path.join(d, "result.json")) as f:
-        result = json.load(f)
     t = time.perf_counter()
     sc["scores"] = score_entry(result, d, suite)
     sc["rescored_s"] = time.perf_counter() - t
@@ -602,10 +642,8 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
     runs: dict[str, list[dict]] = {}
     for agent, seed in profile.jobs():
         d = os.path.join(runs_root, agent, f"seed-{seed}")
-        with open(os.path.join(d, "result.json")) as f:
-            res = json.load(f)
-        with open(os.path.join(d, "scores.json")) as f:
-            sc = json.load(f)
+        res = read_run_json(os.path.join(d, "result.json"))
+        sc = read_run_json(os.path.join(d, "scores.json"))
         runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}})
     ref = np.array([runs[profile.reference][0]["scores"][n]["cost"] for n in names])
     from stewart_env.envs.task import TaskConfig

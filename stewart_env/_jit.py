@@ -3,7 +3,8 @@
 numba's own on-disk cache (``cache=True``) is keyed by each function's file, so a compiled
 function in ``_batch.py`` that calls into ``dynamics.py`` kept the old code after an edit to
 ``dynamics.py`` and silently returned the old physics. Here every kernel module is compiled into
-``<cache root>/<numba version>-<hash of all kernel files>/``: an edit to any of them is a new
+``<cache root>/<numba version>-<hash of all kernel files>/`` (the files found by
+:func:`kernel_files`: every module of the package that uses numba): an edit to any of them is a new
 directory, so nothing stale is ever loaded. The root is ``$STEWART_GYM_CACHE_DIR``, else
 ``$NUMBA_CACHE_DIR/stewart-gym``, else ``$XDG_CACHE_HOME/stewart-gym`` (``~/.cache``). Only the
 package's own kernels use it: numba's setting is restored once they are imported.
@@ -14,17 +15,29 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import re
 from pathlib import Path
 
-#: every module of the package with ``@njit(cache=True)`` functions, and what they call
-KERNEL_FILES = ("_linalg.py", "kinematics.py", "dynamics.py", "_batch.py", "_fast.py", "cost.py", "simulator.py")
+_NUMBA_USE = re.compile(rb"^\s*(?:from\s+numba\b|import\s+numba\b)|@(?:numba\.)?(?:njit|jit|vectorize|guvectorize|cfunc)\b", re.M)
 
 
-def source_hash() -> str:
+def kernel_files(root: "str | os.PathLike | None" = None) -> tuple[str, ...]:
+    """Every module of the package (``root``, default this one) that uses numba, found by reading
+    the source (an import of numba or a numba decorator), as paths relative to ``root``. A
+    compiled function can only call compiled functions, so these are all the sources a kernel can
+    depend on; the list is never kept by hand (a hand-kept one once left out ``gains.py``, whose
+    compiled gain map the simulator's kernels call, and a warm cache kept its old code)."""
+    here = Path(root) if root is not None else Path(__file__).parent
+    out = [p.relative_to(here).as_posix() for p in sorted(here.rglob("*.py")) if _NUMBA_USE.search(p.read_bytes())]
+    return tuple(out)
+
+
+def source_hash(root: "str | os.PathLike | None" = None) -> str:
+    """A hash of the source of every module of :func:`kernel_files` (names and contents)."""
     h = hashlib.sha256()
-    here = Path(__file__).parent
-    for name in KERNEL_FILES:
-        h.update(name.encode())
+    here = Path(root) if root is not None else Path(__file__).parent
+    for name in kernel_files(here):
+        h.update(name.encode() + b"\0")
         h.update((here / name).read_bytes())
     return h.hexdigest()[:16]
 

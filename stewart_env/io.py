@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "atomic_json", "atomic_savefig", "json_safe", "dir_lock", "LockedError"]
+__all__ = ["atomic_write", "atomic_json", "atomic_savefig", "json_safe", "dir_lock", "LockedError", "seed_arg"]
 
 
 def atomic_write(path: str, data: bytes) -> None:
@@ -81,3 +81,21 @@ def atomic_savefig(fig, path: str, **kwargs: Any) -> None:
     tmp = f"{root}.tmp.{os.getpid()}{ext}"
     fig.savefig(tmp, **kwargs)
     os.replace(tmp, path)
+
+
+#: the largest seed a run takes (numpy's SeedSequence takes any non-negative integer; pycma and
+#: the episode seeds are derived from it within 32 bits)
+MAX_SEED = 2**32 - 1
+
+
+def seed_arg(text: str) -> int:
+    """``argparse`` type of a ``--seed``: an integer in [0, 2**32 - 1], or an error naming the value."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a seed must be an integer in [0, {MAX_SEED}], got {text!r}") from None
+    if not 0 <= v <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed must be an integer in [0, {MAX_SEED}], got {v}")
+    return v

@@ -10,6 +10,8 @@ A machine file (``format = 1``) holds
 * ``[gains]`` (optional): ``kp_bounds = [lo, hi]`` (N/m), ``kd_bounds = [lo, hi]`` (N s/m);
 * ``[actuator]``, ``[sensor]`` (optional): the fields of :class:`~stewart_env.actuators.Actuator`
   and :class:`~stewart_env.actuators.Sensor`;
+* ``[controller]`` (optional): ``control_period`` (s), the period of the machine's sampled PD
+  loop (needed by a ``[sensor]`` with noise or delay; the environments' ``control_period=``);
 * ``[task]`` (optional): the machine's nominal task, ``step_amplitude`` (m), ``circle_radius``
   (m), ``max_payload`` (kg), ``max_amplitude`` (m, the largest step or radius, and the
   normalisation of the observation's amplitude feature) and ``time_scale`` (the factor on the
@@ -59,7 +61,8 @@ __all__ = [
 
 FORMAT = 1
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(StewartModel))
-TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "task")
+TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "controller", "task")
+CONTROLLER_KEYS = ("control_period",)
 GAIN_KEYS = ("kp_bounds", "kd_bounds")
 TASK_KEYS = ("step_amplitude", "circle_radius", "max_payload", "max_amplitude", "time_scale")
 #: Rules for what a machine file leaves out (fractions of the stroke span ``L_max - L_min``).
@@ -112,6 +115,8 @@ class Machine:
     description: str = ""
     path: str | None = None
     explicit: tuple[str, ...] = field(default=())
+    #: the period of the machine's sampled controller (s; None: continuous PD), ``[controller]``
+    control_period: float | None = None
 
     @property
     def name(self) -> str:
@@ -134,7 +139,11 @@ class Machine:
         if "machine" not in d:
             raise MachineFileError(f"{where}: no [machine] table")
         model = model_from_dict(d["machine"], where=f"{where} [machine]")
-        explicit = tuple(k for k in ("gains", "actuator", "sensor", "task") if k in d)
+        try:
+            check_plausible(model)
+        except ValueError as e:
+            raise MachineFileError(f"{where} [machine]: {e}") from None
+        explicit = tuple(k for k in ("gains", "actuator", "sensor", "controller", "task") if k in d)
         gains = _table(d, "gains", GAIN_KEYS, where)
         try:
             box = derived_gain_box(model)
@@ -149,6 +158,15 @@ class Machine:
             raise MachineFileError(f"{where} [task]: {e}") from None
         if mt.max_payload > 100.0 * model.platform_mass:  # StewartModel's own limit on payloads
             raise MachineFileError(f"{where} [task]: max_payload {mt.max_payload} kg is above 100 x platform_mass ({100 * model.platform_mass:g} kg)")
+        try:
+            check_task(model, mt, auto)
+        except ValueError as e:
+            raise MachineFileError(f"{where} [task]: {e}") from None
+        if "gains" in d or "task" in d:  # the file's own numbers (a derived box follows its rule: docs/machines.md)
+            try:
+                check_gain_box(model, box, mt)
+            except ValueError as e:
+                raise MachineFileError(f"{where} [gains]: {e}") from None
         act = sen = None
         try:
             if "actuator" in d:
@@ -157,7 +175,16 @@ class Machine:
                 sen = Sensor.make(dict(_table(d, "sensor", tuple(Sensor.__dataclass_fields__), where)))
         except ValueError as e:
             raise MachineFileError(f"{where}: {e}") from None
-        return cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit)
+        cp = _table(d, "controller", CONTROLLER_KEYS, where).get("control_period")
+        if cp is not None:
+            dt = 1e-3 * mt.time_scale
+            if isinstance(cp, bool) or not isinstance(cp, (int, float)) or not math.isfinite(cp) or not 0 < cp <= mt.time_scale:
+                raise MachineFileError(f"{where} [controller]: control_period must be a time in (0, {mt.time_scale:g}] s (the step horizon), got {cp!r}")
+            r = cp / dt
+            if abs(r - round(r)) > 1e-6 or round(r) < 1:
+                raise MachineFileError(f"{where} [controller]: control_period ({cp} s) must be a whole multiple of the machine's integration step ({dt:g} s = 1 ms x time_scale)")
+            cp = float(cp)
+        return cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit, cp)
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> "Machine":
@@ -184,6 +211,8 @@ class Machine:
             d["actuator"] = {k: v for k, v in self.actuator.to_dict().items() if v is not None}
         if self.sensor is not None:
             d["sensor"] = self.sensor.to_dict()
+        if self.control_period is not None:
+            d["controller"] = {"control_period": self.control_period}
         d["task"] = {k: getattr(self.task, k) for k in TASK_KEYS}
         return d
 
@@ -219,6 +248,7 @@ class Machine:
             ("time scale (x Table I's 1 ms step, 1 s horizon)", f"{self.task.time_scale:g}"),
             ("actuator", "ideal" if self.actuator is None or self.actuator.ideal else _fields(self.actuator.to_dict())),
             ("sensor", "ideal" if self.sensor is None or self.sensor.ideal else _fields(self.sensor.to_dict())),
+            ("control period (s)", "continuous" if self.control_period is None else f"{self.control_period:g}"),
         ]
         return rows
 
@@ -272,11 +302,25 @@ def model_from_dict(d: Mapping[str, Any], *, where: str = "machine") -> StewartM
             continue
         if isinstance(v, str) or isinstance(v, bool) or _has_non_number(v):
             raise MachineFileError(f"{where}: {k} must be numbers, got {v!r}")
+        if isinstance(v, list) and _ragged(v):
+            lens = [len(x) if isinstance(x, list) else 1 for x in v]
+            shape = {"base_joints": "(6, 3): six [x, y, z] rows", "platform_joints": "(6, 3): six [x, y, z] rows",
+                     "platform_inertia": "(3, 3) or (3,)"}.get(k, "a rectangular table")  # fmt: skip
+            raise MachineFileError(f"{where}: {k} must be {shape}, got rows of lengths {lens}: {v!r}")
         kw[k] = tuple(v) if k == "stroke" and isinstance(v, list) else (np.asarray(v, float) if isinstance(v, list) else v)
     try:
         return StewartModel(**kw)
     except (ValueError, TypeError) as e:
         raise MachineFileError(f"{where}: {e}") from None
+
+
+def _ragged(v: list) -> bool:
+    """Whether a nested list is not rectangular (rows of different lengths, or lists beside numbers)."""
+    if not any(isinstance(x, list) for x in v):
+        return False
+    if not all(isinstance(x, list) for x in v) or len({len(x) for x in v}) > 1:
+        return True
+    return any(_ragged(x) for x in v)
 
 
 def _has_non_number(v: Any) -> bool:
@@ -356,6 +400,155 @@ def derived_task(model: StewartModel) -> MachineTask:
     t1 = StewartModel.table1()
     ts = float(f"{math.sqrt(S / (t1.stroke[1] - t1.stroke[0])):.2g}")
     return MachineTask(step, CIRCLE_FRACTION * S, MAX_PAYLOAD_RATIO * model.platform_mass, MAX_AMPLITUDE_FRACTION * S, ts)
+
+
+# ---------------------------------------------------------------------------- plausibility of a file's own numbers
+
+#: A file's amplitudes (step, circle radius, largest amplitude) must lie in this range of
+#: fractions of the stroke span: below 1e-4 the motion is under any sensor's resolution, above 1
+#: no leg can make it.
+AMPLITUDE_FRACTIONS = (1e-4, 1.0)
+#: A file's ``time_scale`` must lie within this factor of the similarity time scale of
+#: :func:`derived_task` (the time in which the machine's own dynamics under gravity happen).
+TIME_SCALE_FACTOR = 10.0
+#: The softest corner of a gain box may have a natural period of at most this many horizons and
+#: must have a damping ratio of at least this much (see :func:`check_gain_box`).
+MAX_PERIOD_HORIZONS = 100.0
+MIN_DAMPING_RATIO = 1e-3
+
+
+#: The sizes of built hexapods, from a 1 cm micro-positioner to a 10 m motion base: the largest
+#: joint radius (m, base or platform) and the longest leg (m). A machine file outside them has its
+#: numbers in another unit (millimetres, most often) and is refused, naming the value.
+JOINT_RADIUS_RANGE = (2e-3, 10.0)
+MAX_LEG_LENGTH = 30.0
+#: The density implied by a body's mass and size (kg/m^3): the platform's mass over the volume
+#: ``pi r^3`` of a disc as thick as its joint radius ``r``, a leg's two bodies over the volume
+#: ``pi (L/10)^2 L`` of a cylinder a tenth as thick as its longest length ``L``. These volumes are
+#: larger than a real plate's or strut's, so the implied density underestimates the material's;
+#: the range admits anything from a hollow frame (Table I: 62 kg/m^3) to a solid steel block and
+#: refuses numbers in inconsistent units (kg with mm: 1e-6 of the real value; g with m: 1e3).
+DENSITY_RANGE = (0.1, 1e5)
+
+
+def check_plausible(model: StewartModel) -> None:
+    """Refuse sizes and densities no built hexapod has (see :data:`JOINT_RADIUS_RANGE`,
+    :data:`MAX_LEG_LENGTH`, :data:`DENSITY_RANGE`), naming the value and the likely unit mistake.
+    Machine files are checked (a file is where a length in millimetres happens);
+    :class:`StewartModel` itself takes any physical numbers (tests use a 1e9 kg platform)."""
+    size = float(max(np.linalg.norm(model.base_joints[:, :2], axis=1).max(), np.linalg.norm(model.platform_joints[:, :2], axis=1).max()))
+    r_lo, r_hi = JOINT_RADIUS_RANGE
+    unit = "machine files take metres and kilograms"
+    if size > r_hi:
+        raise ValueError(
+            f"the largest joint radius is {size:.6g} m, larger than any built hexapod (motion bases reach {r_hi:g} m): "
+            f"are the lengths in millimetres? ({unit}; {size:.6g} mm would be {size / 1e3:.6g} m)"
+        )
+    if size < r_lo:
+        raise ValueError(f"the largest joint radius is {size:.6g} m, smaller than any built hexapod (about {r_lo * 1e3:g} mm for a 1 cm micro-positioner): are the lengths in metres? ({unit})")
+    hi = model.stroke[1]
+    if hi > MAX_LEG_LENGTH:
+        raise ValueError(f"the longest leg is {hi:.6g} m (stroke max), longer than any built hexapod's ({MAX_LEG_LENGTH:g} m): are the lengths in millimetres? ({unit})")
+    d_lo, d_hi = DENSITY_RANGE
+    rp = float(np.linalg.norm(model.platform_joints[:, :2], axis=1).max())
+    leg = float(np.max(model.lower_mass + model.upper_mass))
+    checks = [
+        ("platform_mass", model.platform_mass, model.platform_mass / (math.pi * rp**3), f"a disc of radius {rp:.4g} m as thick as its radius"),
+        ("lower_mass + upper_mass", leg, leg / (math.pi * (0.1 * hi) ** 2 * hi), f"a {hi:.4g} m leg a tenth as thick"),
+    ]
+    for name, mass, rho, what in checks:
+        if not d_lo <= rho <= d_hi:
+            hint = "lengths in millimetres, or masses in tonnes?" if rho < d_lo else "masses in grams, or lengths in kilometres?"
+            raise ValueError(
+                f"{name} = {mass:.6g} kg in {what} implies a density of {rho:.3g} kg/m^3, outside what built machines have "
+                f"({d_lo:g} to {d_hi:g} kg/m^3 for this estimate): {hint} ({unit})"
+            )
+
+
+def check_task(model: StewartModel, task: MachineTask, similar: MachineTask | None = None) -> None:
+    """Refuse task sizes no experiment on this machine can have, naming the value: amplitudes
+    outside :data:`AMPLITUDE_FRACTIONS` of the stroke span, and a ``time_scale`` more than
+    :data:`TIME_SCALE_FACTOR` away from the similarity time scale (``similar``, default
+    :func:`derived_task`'s): a 1e-6 time scale would give a 1 us step horizon."""
+    S = model.stroke[1] - model.stroke[0]
+    lo, hi = AMPLITUDE_FRACTIONS
+    for k in ("step_amplitude", "circle_radius", "max_amplitude"):
+        v = getattr(task, k)
+        if not lo * S <= v <= hi * S:
+            raise ValueError(f"{k} = {v:g} m is {v / S:.3g} x the stroke span ({S:.6g} m); allowed: {lo:g} to {hi:g} x the span (are the lengths in metres?)")
+    ts = (similar or derived_task(model)).time_scale
+    if not ts / TIME_SCALE_FACTOR <= task.time_scale <= ts * TIME_SCALE_FACTOR:
+        raise ValueError(
+            f"time_scale = {task.time_scale:g} is far from this machine's own time scale {ts:g} (sqrt of its stroke span over Table I's); "
+            f"allowed: {ts / TIME_SCALE_FACTOR:.3g} to {ts * TIME_SCALE_FACTOR:.3g} (it scales the 1 ms step, the 1 s horizon and the 4 s circle)"
+        )
+
+
+def _leg_space_masses(model: StewartModel) -> np.ndarray:
+    """Eigenvalues of the leg-space mass matrix ``J^-T M J^-1`` at home, no payload (kg)."""
+    m = model if model.payload == 0 else model.replace(payload=0.0)
+    M, _ = m.mass_matrix(m.home)
+    Jinv = np.linalg.inv(m.leg_jacobian(m.home))
+    Ml = Jinv.T @ M @ Jinv
+    return np.linalg.eigvalsh(0.5 * (Ml + Ml.T))
+
+
+def check_gain_box(model: StewartModel, box: GainBox, task: MachineTask) -> None:
+    """Refuse a gain box that no physical controller of this machine spans, naming the bound.
+
+    With ``m_min``, ``m_max`` the extreme eigenvalues of the leg-space mass matrix at home, ``dt``
+    the task's step (1 ms x ``time_scale``) and ``T`` its step horizon (1 s x ``time_scale``):
+
+    * every corner of the box is simulated stably by RK4 at ``dt`` (each eigenvalue ``z`` of the
+      leg-space loop ``M x'' = -Kp x - Kd x'`` times ``dt`` has ``|R(z)| <= 1``, ``R`` RK4's
+      stability polynomial): gains above that only measure the integrator;
+    * the stiffest Kp holds the largest static leg load (no payload) within the nominal step ``A``
+      (``Kp_high >= F_static / A``; otherwise no gain in the box holds the machine to its task);
+    * the softest corner has a natural period ``2 pi sqrt(m_max / Kp_low)`` of at most
+      :data:`MAX_PERIOD_HORIZONS` horizons, and a damping ratio
+      ``Kd_low / (2 sqrt(Kp_low m_max))`` of at least :data:`MIN_DAMPING_RATIO`.
+
+    A box in the wrong unit (N/mm for N/m) or a corner like ``[1e300, 1e308]`` fails one of them.
+    """
+    ev = _leg_space_masses(model)
+    m_min, m_max = float(ev[0]), float(ev[-1])
+    dt = 1e-3 * task.time_scale
+    T = 1.0 * task.time_scale
+    (kp_lo, kp_hi), (kd_lo, kd_hi) = box.kp_bounds, box.kd_bounds
+    # with Kp and Kd the same on every leg the loop decouples in the mass matrix's eigenbasis, one
+    # mode per eigenvalue; the extreme eigenvalues give the extreme modes
+    for kp in (kp_lo, kp_hi):
+        for kd in (kd_lo, kd_hi):
+            for m in (m_min, m_max):
+                with np.errstate(all="ignore"):
+                    z = np.roots([m, kd, kp]) * dt
+                    R = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+                if not np.all(R <= 1.0 + 1e-12):  # NaN (an overflow) is outside too
+                    raise ValueError(
+                        f"the corner Kp = {kp:.4g} N/m, Kd = {kd:.4g} N s/m is beyond what the integrator can simulate at dt = {dt:.3g} s "
+                        f"(a leg-space mode of {m:.4g} kg has |z| = {np.abs(z).max():.3g}, outside RK4's stability region): "
+                        f"lower kp_bounds/kd_bounds, or time_scale (are the gains in N/m and N s/m?)"
+                    )
+    F = float(np.abs(model.static_forces()).max())
+    A = task.step_amplitude
+    if kp_hi * A < F:
+        raise ValueError(
+            f"kp_bounds high = {kp_hi:.4g} N/m sags {F / kp_hi:.3g} m under the {F:.4g} N static leg load, more than the nominal step "
+            f"({A:.4g} m), so no gain in the box holds the machine to its own task: use kp_bounds high >= {F / A:.4g} N/m "
+            "(are the gains in N/m, not N/mm?)"
+        )
+    period = 2 * math.pi * math.sqrt(m_max / kp_lo)
+    if period > MAX_PERIOD_HORIZONS * T:
+        raise ValueError(
+            f"kp_bounds low = {kp_lo:.4g} N/m gives a natural period of {period:.4g} s, more than {MAX_PERIOD_HORIZONS:g} x the {T:.4g} s "
+            f"step horizon: use kp_bounds low >= {m_max * (2 * math.pi / (MAX_PERIOD_HORIZONS * T)) ** 2:.4g} N/m"
+        )
+    zeta = kd_lo / (2 * math.sqrt(kp_lo * m_max))
+    if zeta < MIN_DAMPING_RATIO:
+        raise ValueError(
+            f"kd_bounds low = {kd_lo:.4g} N s/m gives a damping ratio of {zeta:.3g} at Kp = {kp_lo:.4g} N/m, below {MIN_DAMPING_RATIO:g}: "
+            f"use kd_bounds low >= {MIN_DAMPING_RATIO * 2 * math.sqrt(kp_lo * m_max):.4g} N s/m"
+        )
 
 
 # ---------------------------------------------------------------------------- shipped machines and lookup

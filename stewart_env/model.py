@@ -454,7 +454,7 @@ class StewartModel:
 def _check_triangle(name: str, principal: np.ndarray) -> None:
     """Principal inertias of a real body satisfy A + B >= C for every ordering."""
     for row in np.atleast_2d(principal):
-        a, b, c = np.sort(row)
+        a, b, c = (float(x) for x in np.sort(row))  # Python floats: a sum past 1e308 is inf, not a warning
         if a + b < c * (1 - 1e-12):
             raise ValueError(f"{name}: principal inertias {row.tolist()} violate the triangle inequality A + B >= C")
 

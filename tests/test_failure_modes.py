@@ -96,7 +96,7 @@ def test_a_failing_job_stops_the_leaderboard_and_is_named(tmp_path):
     bad.mkdir(parents=True)
     (bad / "checkpoint.pkl").write_bytes(b"not a pickle")
     t = time.perf_counter()
-    with pytest.raises(JobFailed, match="job random seed 2 failed: ValueError: checkpoint .* is unreadable"):
+    with pytest.raises(JobFailed, match="job random seed 2 failed: CheckpointError: checkpoint .* is unreadable"):
         run_profile(prof, str(tmp_path), progress=False, figures=False)
     assert time.perf_counter() - t < 60
     # sequential: the jobs after the failing one never ran

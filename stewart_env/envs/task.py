@@ -120,10 +120,11 @@ class TaskConfig:
             for k, v in preset(kw["preset"]).items():
                 kw.setdefault(k, v)
         # then the machine file's actuator and sensor, unless given explicitly or by the preset
-        if kw.get("actuator") is None and machine.actuator is not None:
-            kw["actuator"] = machine.actuator
-        if kw.get("sensor") is None and machine.sensor is not None:
-            kw["sensor"] = machine.sensor
+        from_machine = []
+        for k in ("actuator", "sensor", "control_period"):
+            if kw.get(k) is None and getattr(machine, k) is not None:
+                kw[k] = getattr(machine, k)
+                from_machine.append(k)
         kw["actuator"] = Actuator.make(kw.get("actuator"))
         kw["sensor"] = Sensor.make(kw.get("sensor"))
         kw["randomise"] = _check_randomise(kw.get("randomise"))
@@ -142,17 +143,33 @@ class TaskConfig:
                 kw["cost_weights"] = CostWeights(*vals)
         cfg = cls(**kw)
         object.__setattr__(cfg, "_machine", machine)
+        ts = machine.task.time_scale
+        src = f"machine file {machine.path}" if machine.path else f"machine {machine.name!r}"
+        # where each value the caller did not give comes from, for the error messages
+        derived = {k: f"from {src}'s [task] {k}" for k in ("step_amplitude", "circle_radius") if getattr(cfg, k) is None}
+        if cfg.circle_period is None:
+            derived["circle_period"] = f"4 s x the time_scale {ts:g} of {src}"
+        if cfg.horizon is None:
+            derived["horizon"] = f"1 s x the time_scale {ts:g} of {src}"
+        if cfg.dt is None:
+            derived["dt"] = f"1 ms x the time_scale {ts:g} of {src}"
+        derived.update({k: f"from {src}" for k in from_machine})
+        object.__setattr__(cfg, "_derived", derived)
         if cfg.step_amplitude is None:
             object.__setattr__(cfg, "step_amplitude", machine.task.step_amplitude)
         if cfg.circle_radius is None:
             object.__setattr__(cfg, "circle_radius", machine.task.circle_radius)
-        ts = machine.task.time_scale
         if cfg.circle_period is None:
             object.__setattr__(cfg, "circle_period", 4.0 * ts)
         if cfg.dt is None and ts != 1.0:
             object.__setattr__(cfg, "dt", DEFAULT_DT * ts)
         cfg._validate()
         return cfg
+
+    def _origin(self, name: str) -> str:
+        """`` (where name's value came from)`` when the caller did not give it, else ``""``."""
+        d = getattr(self, "_derived", {}).get(name)
+        return f" ({name} {d}; pass {name}= to set it)" if d else ""
 
     def _validate(self) -> None:
         def finite(name, v, lo=None, hi=None, strict=False):
@@ -163,7 +180,7 @@ class TaskConfig:
                 ok = float(v) <= hi
             if not ok:
                 interval = f"{'(' if strict else '['}{lo}, {hi}]"
-                raise ValueError(f"{name} must be a finite number in {interval}, got {v!r}")
+                raise ValueError(f"{name} must be a finite number in {interval}, got {v!r}{self._origin(name)}")
 
         mt = self._machine.task
         finite("payload", self.payload, 0.0, mt.max_payload)
@@ -202,24 +219,33 @@ class TaskConfig:
         dt = DEFAULT_DT if self.dt is None else float(self.dt)
         n = self.t_end / dt
         if abs(n - round(n)) > 1e-9 * max(n, 1.0):
-            what = "the horizon" if self.horizon is not None or self.mission != "circle" else "the horizon (default: circle_period)"
-            raise ValueError(f"{what} ({self.t_end} s) must be a multiple of dt ({dt} s)")
+            what = "the horizon" + self._origin("horizon") if self.horizon is not None or self.mission != "circle" else "the horizon (default: circle_period)" + self._origin("circle_period")
+            raise ValueError(f"{what} ({self.t_end} s) must be a multiple of dt ({dt} s{self._origin('dt')})")
         if round(n) > MAX_STEPS:
             raise ValueError(f"horizon / dt = {round(n):,} steps is above the limit of {MAX_STEPS:,} steps per rollout (memory); use a larger dt or a shorter horizon")
         if self.control_period is not None:
             finite("control_period", self.control_period, 0.0, self.t_end, strict=True)
             r = float(self.control_period) / dt
             if abs(r - round(r)) > 1e-6 or round(r) < 1:
-                raise ValueError(f"control_period ({self.control_period} s) must be a positive multiple of dt ({dt} s)")
+                raise ValueError(f"control_period ({self.control_period} s{self._origin('control_period')}) must be a positive multiple of dt ({dt} s{self._origin('dt')})")
         if not self.sensor.ideal and self.control_period is None:
-            raise ValueError(f"sensor noise and delay ({self.sensor}) need a sampled controller: pass control_period (s)")
+            where = self._origin("sensor")
+            hint = " or a [controller] control_period in the machine file (stewart-tune: --control-period)" if where else ""
+            raise ValueError(f"sensor noise and delay ({self.sensor}{where}) need a sampled controller: pass control_period (s){hint}")
         r = self.sensor.delay / dt
         if abs(r - round(r)) > 1e-6:
             raise ValueError(f"sensor delay ({self.sensor.delay} s) must be a multiple of dt ({dt} s)")
-        taus = [self.actuator.time_constant] + list((self.randomise or {}).get("time_constant", ()))
-        for tau in taus:
-            if 0 < tau < dt * (1 - 1e-9):
-                raise ValueError(f"actuator time_constant ({tau} s) must be 0 or >= dt ({dt} s)")
+        if 0 < self.actuator.time_constant < dt * (1 - 1e-9):
+            raise ValueError(f"actuator time_constant ({self.actuator.time_constant} s) must be 0 or >= dt ({dt} s)")
+        tau_range = (self.randomise or {}).get("time_constant")
+        if tau_range is not None and tau_range[1] > 0 and tau_range[0] < dt * (1 - 1e-9):
+            # a uniform draw from (low, high) takes every value in between: one in (0, dt) is a lag
+            # the explicit integrator cannot follow, so the whole range is refused here, before any
+            # episode, rather than in the reset that happens to draw it
+            raise ValueError(
+                f"randomise['time_constant'] = {tau_range} draws actuator time constants in (0, dt = {dt} s), which the "
+                f"integrator cannot take: give low >= dt ({dt} s), or (0, 0) for no lag"
+            )
         if not isinstance(self.observe_randomisation, (bool, np.bool_)):
             raise ValueError(f"observe_randomisation must be True or False, got {self.observe_randomisation!r}")
         if self.objective not in OBJECTIVES:
