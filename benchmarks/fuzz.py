@@ -1,6 +1,6 @@
 """Fuzz the documented inputs: environment arguments and steps, and machine files.
 
-    python benchmarks/fuzz.py [--steps 100000] [--machines 2000] [--seed 0] [--out benchmarks/fuzz.json]
+    python benchmarks/fuzz.py [--steps 300000] [--machines 5000] [--seed 0] [--out benchmarks/fuzz.json]
 
 Two drivers, each with a fixed seed (the same seed gives the same cases):
 
@@ -19,8 +19,8 @@ Two drivers, each with a fixed seed (the same seed gives the same cases):
   environment with ``ValueError``).
 
 Anything else is a finding: it is recorded with its arguments and traceback, and the script exits
-1. The committed ``benchmarks/fuzz.json`` is one run at 1e5 env steps; the tests run the same
-drivers at a small budget (``tests/test_fault_injection.py``).
+1. The committed ``benchmarks/fuzz.json`` is one run at the defaults (3e5 env steps, 5000
+files); the tests run the same drivers at a small budget (``tests/test_fault_injection.py``).
 """
 
 from __future__ import annotations
@@ -287,8 +287,8 @@ def fuzz_machines(n: int, seed: int = 0) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--steps", type=int, default=100_000, help="env steps of the env driver")
-    ap.add_argument("--machines", type=int, default=2000, help="mutated machine files")
+    ap.add_argument("--steps", type=int, default=300_000, help="env steps of the env driver")
+    ap.add_argument("--machines", type=int, default=5000, help="mutated machine files")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "fuzz.json"))
     a = ap.parse_args(argv)

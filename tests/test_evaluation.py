@@ -199,6 +199,14 @@ def test_anytime_scores_and_fixed_target_on_a_board(tmp_path):
             sc = json.loads((tmp_path / "runs" / "anytime" / a / f"seed-{seed}" / "scores.json").read_text())
             first = next(iter(sc["scores"]))
             assert sc["anytime"]["100"][first]["cost"] >= sc["scores"][first]["cost"]
+    # the anytime IQM is over the held-out missions only (the training task is its own column),
+    # normalised by the reference, recomputed here from the runs' files
+    names = [n for n, _, _ in SUITE]
+    ref = json.loads((tmp_path / "runs" / "anytime" / "paper" / "seed-0" / "scores.json").read_text())["scores"]
+    for a in ("cmaes", "random"):
+        at = [json.loads((tmp_path / "runs" / "anytime" / a / f"seed-{s}" / "scores.json").read_text())["anytime"]["100"] for s in (0, 1)]
+        norm = np.array([[sc[n]["cost"] / ref[n]["cost"] for n in names[1:]] for sc in at])
+        assert ent[a]["anytime"]["100"]["value"] == pytest.approx(stats.iqm(norm), rel=1e-12)
     ft = board["fixed_target"]
     assert set(ft["entries"]) == {"cmaes", "random", "ars", "ars-residual"}
     assert ft["targets"][0] == pytest.approx(ft["random_median"]) and ft["targets"][-1] == pytest.approx(ft["best_found"])

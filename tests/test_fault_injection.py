@@ -462,3 +462,19 @@ def test_the_probability_of_improvement_interval_is_a_95_percent_interval():
     q1, q2 = a / (2 - a), 2 * a * a / (1 + a)
     se = np.sqrt((a * (1 - a) + (n1 - 1) * (q1 - a * a) + (n2 - 1) * (q2 - a * a)) / (n1 * n2))
     assert (p["ci_high"] - p["ci_low"]) / (2 * 1.96 * se) == pytest.approx(1.0, abs=0.08)
+
+
+def test_the_fuzz_drivers_find_nothing_at_a_small_budget():
+    """benchmarks/fuzz.py at a CI budget (another seed than the committed run): no exception after
+    construction, every bad machine file refused with a MachineFileError naming it."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fuzz", Path(__file__).parent.parent / "benchmarks" / "fuzz.py")
+    fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fuzz)
+    env = fuzz.fuzz_envs(4000, seed=11)
+    assert env["findings"] == [] and env["constructed"] >= 10 and env["refused"] >= 10 and env["steps"] >= 4000
+    mach = fuzz.fuzz_machines(300, seed=11)
+    assert mach["findings"] == [] and mach["refused"] >= 100 and mach["episodes"] >= 20
+    committed = json.loads((Path(__file__).parent.parent / "benchmarks" / "fuzz.json").read_text())
+    assert committed["findings"] == 0 and committed["env"]["steps"] >= 100_000
