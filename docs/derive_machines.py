@@ -105,55 +105,138 @@ def mathworks() -> Machine:
                    description="A large motion base (3 m base, 2 m tall) from a published reference model")
 
 
+#: The micro-hexapod's source, pinned: T. Dehaeze, stewart-simscape, the commit that added
+#: src/initializeMicroHexapod.m (the file was removed from the repository later).
+MICRO_SOURCE_COMMIT = "ea06e05f3421479deb6be37e4680369fd48f9598"
+
+#: The numbers of src/initializeMicroHexapod.m at that commit, as written there (mm, deg, kg/m^3,
+#: m, N/m); docs/machines.md quotes them and tests/test_machines.py checks the file against them.
+MICRO_SOURCE = {
+    "stewart.h": 350.0,  # Total height of the platform [mm]
+    "BP.thickness": 26.0,  # [mm]
+    "BP.leg.rad": 175.5,  # Radius where the legs articulations are positionned [mm]
+    "BP.leg.ang": 9.5,  # Angle Offset [deg]
+    "TP.rad.int": 82.0,  # Internal Radius [mm]
+    "TP.rad.ext": 150.0,  # [mm]
+    "TP.thickness": 26.0,  # [mm]
+    "TP.leg.rad": 118.0,  # [mm]
+    "TP.leg.ang": 12.1,  # Angle Offset [deg]
+    "TP.density": 8000.0,  # [kg/m^3]
+    "Leg.stroke": 10e-3,  # Maximum Stroke of each leg [m]
+    "Leg.k.ax": 5e7,  # Stiffness of each leg [N/m]
+    "Leg.rad.bottom": 25.0,  # Radius of the cylinder of the bottom part [mm]
+    "Leg.rad.top": 17.0,  # Radius of the cylinder of the top part [mm]
+    "Leg.density": 8000.0,  # [kg/m^3]
+    "Leg.sphere.bottom": 25.0,  # Size of the sphere at the end of the leg [mm] (= Leg.rad.bottom)
+    "Leg.sphere.top": 17.0,  # (= Leg.rad.top)
+    "SP.height.bottom": 27.0,  # [mm]
+    "SP.height.top": 27.0,  # [mm]
+    "SP.density.top": 8000.0,  # [kg/m^3]
+}
+
+
+def revolved(density: float, r_max: float, z_top, n: int = 4000) -> tuple[float, float, float, float]:
+    """Mass, centroid height, axial inertia and transverse inertia (about the centroid) of the
+    solid of revolution ``0 <= z <= z_top(r)``, ``0 <= r <= r_max`` (midpoint rule in r; exact in z)."""
+    r = (np.arange(n) + 0.5) * r_max / n
+    dr = r_max / n
+    h = np.array([z_top(x) for x in r])
+    ring = 2 * math.pi * r * dr  # the area of each ring, times its height: its volume
+    m = density * float(np.sum(ring * h))
+    zc = density * float(np.sum(ring * h**2 / 2)) / m
+    axial = density * float(np.sum(ring * h * r**2))
+    # transverse about the centroid: (r^2 / 2) from the ring's radius, (z - zc)^2 over its height
+    trans = density * float(np.sum(ring * (h * r**2 / 2 + ((h - zc) ** 3 + zc**3) / 3)))
+    return m, zc, axial, trans
+
+
 def micro_hexapod() -> Machine:
-    # T. Dehaeze, stewart-simscape (github.com/tdehaeze/stewart-simscape),
-    # src/initializeMicroHexapod.m and src/initializeParameters.m (mm, deg, kg/m^3):
-    h = 350.0  # total height
-    bp_t, tp_t = 26.0, 26.0  # plate thicknesses
-    bp_r, bp_ang = 175.5, 9.5  # base joint radius and pair offset
-    tp_r, tp_ang = 118.0, 12.1  # top joint radius and pair offset
-    tp_rin, tp_rout = 82.0, 150.0  # top plate annulus
-    density = 8000.0
-    stroke = 10e-3  # m, "Maximum Stroke of each leg"
-    r_bot, r_top = 25.0, 17.0  # strut cylinder radii (bottom part, top part)
-    sp_h = 27.0  # joint supports (both)
-    # joint-to-joint height (initializeParameters): h - plates - sphere radii - support thicknesses
-    height = (h - bp_t - tp_t - r_bot - r_top - (sp_h - r_bot) - (sp_h - r_top)) * 1e-3
-    B = paired_joints(bp_r * 1e-3, bp_ang, 0.0)
-    P = permute_top(paired_joints(tp_r * 1e-3, tp_ang, 60.0))
-    L0 = float(np.linalg.norm(P[0] + [0, 0, height] - B[0]))
-    Ll = L0 / 1.5  # strut body length (Leg.lenght = L0 / 1.5)
+    """The micro-hexapod of T. Dehaeze's stewart-simscape (commit MICRO_SOURCE_COMMIT,
+    src/initializeMicroHexapod.m and src/initializeParameters.m), with the moving masses of the
+    source's bodies: plates, strut bodies, the joint spheres on the struts and the top joint
+    supports. Lengths in mm where the source writes mm."""
+    S = MICRO_SOURCE
+    h, bp_t, tp_t = S["stewart.h"], S["BP.thickness"], S["TP.thickness"]
+    density = S["TP.density"]
+    r_bot, r_top = S["Leg.rad.bottom"], S["Leg.rad.top"]
+    sph_b, sph_t = S["Leg.sphere.bottom"], S["Leg.sphere.top"]
+    sp_h_b, sp_h_t = S["SP.height.bottom"], S["SP.height.top"]
+    sp_t_b, sp_t_t = sp_h_b - sph_b, sp_h_t - sph_t  # SP.thickness = SP.height - Leg.sphere (2 mm, 10 mm)
+    # joint-to-joint height (initializeParameters): h - plates - sphere radii - support thicknesses = 244 mm
+    height = (h - bp_t - tp_t - sph_b - sph_t - sp_t_b - sp_t_t) * 1e-3
+    B = paired_joints(S["BP.leg.rad"] * 1e-3, S["BP.leg.ang"], 0.0)
+    Pj = permute_top(paired_joints(S["TP.leg.rad"] * 1e-3, S["TP.leg.ang"], 60.0))  # joints, in the joint plane
+    L0 = float(np.linalg.norm(Pj[0] + [0, 0, height] - B[0]))
+    # --- the moving platform: the top plate (the 82-150 mm annulus, 26 mm) and the six top joint
+    # supports (Leg.support.top: a 17 mm-radius cylinder, 27 mm high, with a conical seat for the
+    # joint sphere, 10 mm deep at the axis: the solid 0 <= z <= 10 + r mm from the plate side).
+    # Above the joint centres: the support's seat rim is at the sphere centre, so the plate spans
+    # 27 to 53 mm above the joints.
+    rin, rout, t = S["TP.rad.int"] * 1e-3, S["TP.rad.ext"] * 1e-3, tp_t * 1e-3
+    m_plate = density * math.pi * (rout**2 - rin**2) * t
+    z_plate = (sp_h_t + tp_t / 2) * 1e-3  # 40 mm above the joint plane
+    I_plate = plate_inertia(m_plate, rout, rin, t)
+    m_sup, zc_sup, ax_sup, tr_sup = revolved(density, r_top * 1e-3, lambda r: sp_t_t * 1e-3 + r)
+    z_sup = sp_h_t * 1e-3 - zc_sup  # its centroid above the joint (the plate side is at 27 mm)
+    mp = m_plate + 6 * m_sup
+    z_com = (m_plate * z_plate + 6 * m_sup * z_sup) / mp  # the platform frame's origin: the moving mass's centre
+    Ip = I_plate + m_plate * np.diag([1.0, 1.0, 0.0]) * (z_plate - z_com) ** 2
+    for p in Pj:  # each support: its own inertia (axis along z) plus its offset from the centre
+        d = np.array([p[0], p[1], z_sup - z_com])
+        Ip = Ip + np.diag([tr_sup, tr_sup, ax_sup]) + m_sup * (d @ d * np.eye(3) - np.outer(d, d))
+    Ip = 0.5 * (Ip + Ip.T)
+    Ip[np.abs(Ip) < 1e-15 * np.abs(Ip).max()] = 0.0  # the 3-fold symmetry's zeros, exactly
+    Ip[0, 0] = Ip[1, 1] = 0.5 * (Ip[0, 0] + Ip[1, 1])  # and its equal transverse inertias
+    P = Pj - [0.0, 0.0, z_com]  # the joints in the platform frame (origin at the centre of mass)
+    # --- the struts: body length L0 / 1.5 (Leg.lenght); the lower body (Leg.shape.bot) a solid
+    # 25 mm cylinder over its first 20 % and a 25/17 mm tube over the rest, from the universal
+    # joint; the joint spheres at the strut ends (Leg.sphere.*: steel balls of the strut radii,
+    # centred on the joints)
+    Ll = L0 / 1.5
     rb, rt = r_bot * 1e-3, r_top * 1e-3
-    # lower body (Leg.shape.bot): solid r_bot over [0, 0.2 Ll], tube r_bot / r_top over [0.2 Ll, Ll]
     m1, I1 = cylinder(density, 0.2 * Ll, rb)
     m2, I2 = cylinder(density, 0.8 * Ll, rb, rt)
-    ml = m1 + m2
+    ms_b = density * 4 / 3 * math.pi * (sph_b * 1e-3) ** 3  # 0.524 kg, at the universal joint
+    ml = m1 + m2 + ms_b
     c = (m1 * 0.1 * Ll + m2 * 0.6 * Ll) / ml
-    Il = I1 + I2
-    Il[1:] += m1 * (0.1 * Ll - c) ** 2 + m2 * (0.6 * Ll - c) ** 2
+    Il = I1 + I2 + 0.4 * ms_b * (sph_b * 1e-3) ** 2
+    Il[1:] += m1 * (0.1 * Ll - c) ** 2 + m2 * (0.6 * Ll - c) ** 2 + ms_b * c**2
     # ASSUMPTION: the upper body is a solid rod of the top radius and length Ll, from the
-    # spherical joint towards the base (the source draws it but lists no shape)
-    mu, Iu = cylinder(density, Ll, rt)
-    mp = density * math.pi * ((tp_rout * 1e-3) ** 2 - (tp_rin * 1e-3) ** 2) * tp_t * 1e-3
-    Ip = plate_inertia(mp, tp_rout * 1e-3, tp_rin * 1e-3, tp_t * 1e-3)
+    # spherical joint towards the base (the source draws it but lists no shape); its joint sphere
+    # (0.165 kg) is centred on the spherical joint
+    mr, Ir = cylinder(density, Ll, rt)
+    ms_t = density * 4 / 3 * math.pi * (sph_t * 1e-3) ** 3
+    mu = mr + ms_t
+    cu = mr * Ll / 2 / mu
+    Iu = Ir + 0.4 * ms_t * (sph_t * 1e-3) ** 2
+    Iu[1:] += mr * (Ll / 2 - cu) ** 2 + ms_t * cu**2
+    stroke = S["Leg.stroke"]  # +-10 mm: the source's own getMaxPositions / getMaxPureDisplacement
     model = StewartModel(
         base_joints=B, platform_joints=P, lower_mass=ml, lower_com=c, lower_inertia=Il,
-        upper_mass=mu, upper_com=Ll / 2, upper_inertia=Iu, platform_mass=mp, platform_inertia=Ip,
-        stroke=(L0 - stroke / 2, L0 + stroke / 2), home=[0.0, 0.0, height, 0.0, 0.0, 0.0], name="micro-hexapod",
+        upper_mass=mu, upper_com=cu, upper_inertia=Iu, platform_mass=mp, platform_inertia=Ip,
+        stroke=(L0 - stroke, L0 + stroke), home=[0.0, 0.0, height + z_com, 0.0, 0.0, 0.0], name="micro-hexapod",
     )  # fmt: skip
     src = (
-        "T. Dehaeze, stewart-simscape (github.com/tdehaeze/stewart-simscape), src/initializeMicroHexapod.m with "
-        "src/initializeParameters.m: the micro-hexapod of the micro-station model of the nano active stabilisation "
-        "system (Design_Nass.m in the same repository). Total height 350 mm; steel plates of 8000 kg/m^3, 26 mm "
-        "thick; base joints on a 175.5 mm radius at +-9.5 deg, top joints on 118 mm at +-12.1 deg, top pairs 60 deg "
-        "from the base pairs, leg i from base point i to top point i-1; joint-to-joint height 244 mm (350 mm less "
-        "plates, joint spheres and supports); 10 mm strut stroke; strut body length L0/1.5, bottom part a 25 mm "
-        "cylinder bored to 17 mm over its last 80 %. Platform: the 82-150 mm annulus of the top plate. "
-        "ASSUMPTIONS: the stroke is centred on home; the upper strut body is a 17 mm steel rod of length L0/1.5 "
-        "(no shape is listed); no actuator limits are given, so the actuator is ideal."
+        f"T. Dehaeze, stewart-simscape (github.com/tdehaeze/stewart-simscape) at commit {MICRO_SOURCE_COMMIT}, "
+        "src/initializeMicroHexapod.m with src/initializeParameters.m (removed from the repository later): the "
+        "micro-hexapod of the micro-station model of the nano active stabilisation system. Total height 350 mm; "
+        "steel of 8000 kg/m^3; 26 mm plates; base joints on a 175.5 mm radius at +-9.5 deg, top joints on 118 mm "
+        "at +-12.1 deg, top pairs 60 deg from the base pairs, leg i from base point i to top point i-1; "
+        "joint-to-joint height 244 mm (350 mm less plates, joint spheres and supports); stroke +-10 mm "
+        "(Leg.stroke = 10e-3, used as +- by the source's getMaxPositions and getMaxPureDisplacement); strut body "
+        "length L0/1.5, bottom part a 25 mm cylinder bored to 17 mm over its last 80 %. Moving masses: the "
+        "82-150 mm annulus of the top plate, 27-53 mm above the top joints, and the six top joint supports (17 mm "
+        "cylinders 27 mm high with a 10 mm conical seat, 0.155 kg each), with the platform frame at their common "
+        "centre of mass; the joint spheres of the struts (25 mm, 0.524 kg, on the lower body at the base joint; "
+        "17 mm, 0.165 kg, on the upper body at the top joint). ASSUMPTIONS: the upper strut body is a 17 mm steel "
+        "rod of length L0/1.5 (no shape is listed); the payload is a point mass at the platform's centre of mass. "
+        "LEFT OUT: the strut's axial compliance (Leg.k.ax = 5e7 N/m, in series with the actuator; the model's "
+        "legs are rigid two-body struts, as the seed paper's), and the source's spherical base joints (the model "
+        "has universal joints at the base, as the paper; the struts' spin about their axes is not modelled). No "
+        "actuator limits are given: the file's actuator is ideal (the realistic preset scales Table I's)."
     )
     return Machine(model, derived_gain_box(model), derived_task(model), source=src,
-                   description="A small precision positioner (0.35 m tall, 10 mm stroke) from a published model")
+                   description="A small precision positioner (0.35 m tall, +-10 mm stroke) from a published model")
 
 
 def rounded(m: Machine) -> Machine:

@@ -29,7 +29,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from . import stats
-from .suite import METRICS, SHARED_TASK_KEYS, SUITES, suite_for
+from .suite import METRICS, SHARED_TASK_KEYS, SUITE_AGGREGATE, SUITES, suite_for
 
 __all__ = ["Profile", "load_profile", "run_profile", "score_entry", "build_leaderboard", "PROFILE_DIR", "JobFailed", "stale_reason"]
 
@@ -585,8 +585,28 @@ def _anytime_entry(profile: Profile, agent: str, rs: list[dict], names: list[str
         if any(s is None for s in sc):
             continue  # runs recorded before the anytime scores
         norm = np.array([[s[n]["cost"] for n in names] for s in sc]) / ref
-        out[str(mark)] = stats.interval_estimates(norm[:, 1:], reps=min(reps, 1000))["iqm"]
+        out[str(mark)] = heldout_estimates(profile, norm[:, 1:], reps=min(reps, 1000))["iqm"]
     return out
+
+
+def heldout_estimates(profile: Profile, heldout: np.ndarray, *, reps: int) -> dict[str, dict[str, float]]:
+    """The headline aggregates (IQM, median, mean with CIs) of the normalised held-out scores
+    ``(runs, missions but the training task)``: over every run x mission, or with every mission
+    group weighing the same (:data:`evaluation.suite.SUITE_AGGREGATE`)."""
+    if SUITE_AGGREGATE.get(profile.suite, "missions") == "groups":
+        groups = [g for _, g, _ in suite_for(profile.suite, profile.machine)][1:]
+        return stats.grouped_interval_estimates(heldout, groups, reps=reps)
+    return stats.interval_estimates(heldout, reps=reps)
+
+
+def static_sag(result: dict, machine) -> float | None:
+    """The static sag of a run's gains at home without payload, as a fraction of the machine's
+    nominal step: ``max_i F_static,i / Kp_i / A`` (None for entries that return a policy)."""
+    kp = result.get("kp")
+    if not kp:
+        return None
+    F = np.abs(machine.model.static_forces())
+    return float(np.max(F / np.asarray(kp, float)) / machine.task.step_amplitude)
 
 
 def random_median_cost(train_env: dict, n: int = 1000, seed: int = 0) -> float:
@@ -649,6 +669,9 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
     from stewart_env.envs.task import TaskConfig
 
     t_train = TaskConfig.build(**profile.train_env).t_end  # simulated seconds per training episode
+    from stewart_env.machine import load_machine
+
+    mach = load_machine(profile.machine)
     entries = []
     mats = {}
     for agent, rs in runs.items():
@@ -662,7 +685,12 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
             "returns": _spec(agent).returns,
             "n_runs": len(rs),
             "training_cost": stats.interval_estimates(cost[:, :1], reps=reps),
-            "heldout_normalised": stats.interval_estimates(norm[:, 1:], reps=reps),
+            "heldout_normalised": heldout_estimates(profile, norm[:, 1:], reps=reps),
+            # each mission group's own IQM (held-out missions), with CIs
+            "groups": {g: stats.interval_estimates(norm[:, [j for j, n in enumerate(names) if j and groups[n] == g]], reps=reps)["iqm"]
+                       for g in dict.fromkeys(groups[n] for n in names[1:])},
+            # the stiffness the gains give: the static sag at home as a fraction of the nominal step (median over runs)
+            "static_sag": (None if _spec(agent).returns != "gains" else float(np.median([static_sag(r["result"], mach) for r in rs]))),
             "all_normalised": stats.interval_estimates(norm, reps=reps),
             "failures": int(sum(r["scores"][n]["failure"] is not None for r in rs for n in names)),
             "budget": profile.budget_of(agent) if not _is_fixed(agent) else 1,
@@ -700,10 +728,8 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
          "kp": r["result"]["kp"], "kd": r["result"]["kd"]}
         for a, rs in runs.items() for r in rs for j, n in enumerate(names)
     ]  # fmt: skip
-    from stewart_env.machine import load_machine
-
-    mach = load_machine(profile.machine)
     fixed_target = _fixed_target(profile, runs)
+    weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
     return {
         "fixed_target": fixed_target,
         "profile": asdict(profile),
@@ -719,7 +745,11 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
             + (f", with {json.dumps(json_safe(profile.train_env))}" if profile.train_env else ""),
             "suite": profile.suite,
             "score": "eq. 16 cost per mission (circle: w1 * sum_i int |e_i| / radius dt), normalised by the reference entry's cost on that mission; lower is better",
-            "ranking": "IQM of the normalised held-out scores (all missions but the training task) over runs x missions",
+            "ranking": ("mean over the mission groups of each group's IQM of the normalised held-out scores (every group weighs the same)"
+                        if SUITE_AGGREGATE.get(profile.suite, "missions") == "groups"
+                        else "IQM of the normalised held-out scores (all missions but the training task) over runs x missions"),
+            "group_weights": weights,
+            "sources": TaskConfig.build(**profile.train_env).sources,
             "ci": "95 % stratified percentile bootstrap over runs",
         },
     }
@@ -740,8 +770,9 @@ def leaderboard_markdown(board: dict) -> str:
         f"Budget {p['budget']} episodes per run on the training task ({board['protocol']['training_task']}), seeds {p['seeds']}; "
         f"every entry scored on {len(board['missions']) - 1} held-out missions (suite `{p.get('suite', 'paper')}`). "
         f"Score: eq. 16 cost divided by the `{p['reference']}` entry's cost on "
-        "the same mission (lower is better; 1 = the paper's gains). Ranked by the IQM of the held-out scores; "
-        "brackets are 95 % stratified-bootstrap confidence intervals.",
+        "the same mission (lower is better; 1 = the paper's gains). Ranked by the "
+        + ("group-weighted IQM of the held-out scores (below the table); " if "mission groups" in board["protocol"]["ranking"] else "IQM of the held-out scores; ")
+        + "brackets are 95 % stratified-bootstrap confidence intervals.",
         "",
         "| rank | entry | kind | runs | held-out IQM | held-out median | held-out mean | training-task cost (IQM) | failures | episodes | simulated (s) | wall (s) | overhead (s) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -753,6 +784,23 @@ def leaderboard_markdown(board: dict) -> str:
             f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
             f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} |"
         )
+    pr = board["protocol"]
+    if pr.get("group_weights"):
+        lines += ["", f"Ranking: {pr['ranking']}; each group's share of it: "
+                  + ", ".join(f"{g} {100 * w:.0f} %" for g, w in pr["group_weights"].items()) + "."]
+    if pr.get("sources"):
+        lines += ["", "Actuator, sensor and controller of the training task from: "
+                  + ", ".join(f"{k} {v}" for k, v in pr["sources"].items()) + " (a machine file's own tables win over a preset)."]
+    gnames = list(dict.fromkeys(g for e in board["entries"] for g in (e.get("groups") or {})))
+    if gnames:
+        lines += ["", "## Mission groups: held-out IQM per group", "",
+                  "Normalised as above; static sag: the sag of the gains under the static leg load at home, as a fraction of the nominal step "
+                  "(median over runs; a stiffness metric, not in the ranking; - for policies).", "",
+                  "| entry | " + " | ".join(gnames) + " | static sag |", "| --- |" + " --- |" * (len(gnames) + 1)]  # fmt: skip
+        for e in board["entries"]:
+            g = e.get("groups") or {}
+            sag = e.get("static_sag")
+            lines.append(f"| {e['entry']} | " + " | ".join(_fmt(g[n]) if n in g else "-" for n in gnames) + f" | {'-' if sag is None else f'{sag:.4f}'} |")
     own = [e for e in board["entries"] if e["kind"] == "learner" and e.get("budget", p["budget"]) != p["budget"]]
     if own:
         lines += ["", "Entries run at their own budget (`agent_config.<entry>.budget`), compare them at that budget in the anytime table: "

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["iqm", "aggregate", "stratified_bootstrap_ci", "probability_of_improvement", "interval_estimates", "curve_iqm"]
+__all__ = ["iqm", "aggregate", "stratified_bootstrap_ci", "probability_of_improvement", "interval_estimates", "grouped_interval_estimates", "group_weights", "curve_iqm"]
 
 
 def iqm(x: np.ndarray) -> float:
@@ -58,6 +58,30 @@ def interval_estimates(scores: np.ndarray, *, reps: int = 2000, seed: int = 0) -
         lo, hi = stratified_bootstrap_ci(scores, f, reps=reps, seed=seed)
         out[k] = {"value": f(scores), "ci_low": lo, "ci_high": hi}
     return out
+
+
+def grouped_interval_estimates(scores: np.ndarray, groups: list[str], *, reps: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
+    """:func:`interval_estimates` of an aggregate in which every group of tasks (columns) weighs
+    the same: the mean over the groups of each group's IQM, median or mean. ``groups`` names
+    the group of each column; the bootstrap resamples the runs of each column as before."""
+    s = np.asarray(scores, dtype=float)
+    names = list(dict.fromkeys(groups))
+    cols = [np.array([j for j, g in enumerate(groups) if g == n]) for n in names]
+    out = {}
+    for k, f in AGGREGATES.items():
+        fn = lambda x, f=f: float(np.mean([f(x[:, c]) for c in cols]))  # noqa: E731
+        lo, hi = stratified_bootstrap_ci(s, fn, reps=reps, seed=seed)
+        out[k] = {"value": fn(s), "ci_low": lo, "ci_high": hi}
+    return out
+
+
+def group_weights(groups: list[str], aggregate: str) -> dict[str, float]:
+    """Each group's share of the headline aggregate: its share of the columns (``"missions"``)
+    or an equal share (``"groups"``)."""
+    names = list(dict.fromkeys(groups))
+    if aggregate == "groups":
+        return {n: 1.0 / len(names) for n in names}
+    return {n: groups.count(n) / len(groups) for n in names}
 
 
 def _poi(x: np.ndarray, y: np.ndarray) -> float:

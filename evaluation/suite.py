@@ -46,15 +46,42 @@ RANDOMISED_MACHINE = {
     "time_constant": (0.004, 0.012),
 }
 
-#: the realistic track (used with ``train_env = {preset = "realistic"}``): the paper suite plus
-#: steps and circles on randomised machines
-REALISTIC_SUITE: list[tuple[str, str, dict]] = SUITE + [
+#: the realistic track (used with ``train_env = {preset = "realistic"}``), the benchmark: five
+#: groups of missions that measure tuning, each with equal weight in the headline aggregate
+#: (:data:`SUITE_AGGREGATE`). Tracking missions run with gravity feed-forward, as real motion
+#: controllers run them: without it a circle's cost is the PD's static sag (on the first
+#: realistic board its ranking followed sum 1/Kp with Spearman rho = 1.000 on all four
+#: uncompensated circles, and those 8 of 20 missions ranked entries by stiffness alone; docs/harness.md).
+#: The sag is reported as its own stiffness metric instead (the board's ``static_sag``).
+GC = {"gravity_compensation": True}
+REALISTIC_SUITE: list[tuple[str, str, dict]] = [
+    ("step 0.10 m (training task)", "step", {}),
+    ("step 0.05 m", "step", {"step_amplitude": 0.05}),
+    ("step -0.10 m", "step", {"step_amplitude": -0.10}),
+    ("step 0.10 m, legs 1-3 only", "step", {"step_direction": [1, 1, 1, 0, 0, 0]}),
+    ("step 0.10 m, gravity compensated", "step", dict(GC)),
+    ("pitch step 0.05 rad", "pose-step", {"mission": "pose_step", "step_target": [0.0, 0.0, 1.0, 0.0, 0.05, 0.0]}),
+    ("roll 0.05 rad + heave 0.05 m", "pose-step", {"mission": "pose_step", "step_target": [0.0, 0.0, 1.05, 0.05, 0.0, 0.0]}),
+    ("yaw step 0.05 rad", "pose-step", {"mission": "pose_step", "step_target": [0.0, 0.0, 1.0, 0.0, 0.0, 0.05]}),
+    ("step 0.10 m, +50 kg", "payload", {"payload": 50.0}),
+    ("step 0.10 m, +100 kg", "payload", {"payload": 100.0}),
+    ("step 0.10 m, +200 kg", "payload", {"payload": 200.0}),
+    ("circle (eq. 17), feed-forward", "tracking", {"mission": "circle", **GC}),
+    ("circle, +50 kg, feed-forward", "tracking", {"mission": "circle", "payload": 50.0, **GC}),
+    ("circle, +100 kg, feed-forward", "tracking", {"mission": "circle", "payload": 100.0, **GC}),
+    ("circle, +200 kg, feed-forward", "tracking", {"mission": "circle", "payload": 200.0, **GC}),
+] + [
     (f"step 0.10 m, randomised machine {c}", "randomised", {"randomise": RANDOMISED_MACHINE, "payload_range": (0.0, 100.0)}) for c in "ABC"
 ] + [
-    (f"circle, randomised machine {c}", "randomised", {"mission": "circle", "randomise": RANDOMISED_MACHINE, "payload_range": (0.0, 100.0)}) for c in "AB"
-]
+    (f"circle, randomised machine {c}, feed-forward", "randomised", {"mission": "circle", "randomise": RANDOMISED_MACHINE, "payload_range": (0.0, 100.0), **GC})
+    for c in "AB"
+]  # fmt: skip
 
 SUITES = {"paper": SUITE, "realistic": REALISTIC_SUITE}
+#: how a suite's held-out scores make the headline aggregate: ``"missions"``, the IQM over every
+#: run x mission (the paper track, as published); ``"groups"``, the mean over the mission groups
+#: of each group's IQM, so that every group weighs the same (five groups: 20 % each)
+SUITE_AGGREGATE = {"paper": "missions", "realistic": "groups"}
 
 #: the training task's arguments that apply to every mission of the suite as well (the
 #: machine, the objective, the actuator, sensing and control of the machine)

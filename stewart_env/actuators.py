@@ -106,7 +106,9 @@ IDEAL_SENSOR = Sensor()
 
 #: Named presets: environment arguments (``gym.make("StewartPD-v1", preset="realistic")``).
 #: ``realistic`` is an electromechanical (roller-screw servo) hexapod of Table I's size; the
-#: numbers and their sources are in docs/model.md ("Actuators and sensors").
+#: numbers and their sources are in docs/model.md ("Actuators and sensors"). On another machine
+#: :func:`preset` scales them by its size rules; a machine file's own ``[actuator]``,
+#: ``[sensor]`` and ``[controller]`` win over the preset.
 PRESETS: dict[str, dict[str, Any]] = {
     "ideal": {},
     "realistic": {
@@ -122,10 +124,55 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def preset(name: str) -> dict[str, Any]:
-    """The environment arguments of preset ``name`` (a copy)."""
+def preset(name: str, machine: Any = None) -> dict[str, Any]:
+    """The environment arguments of preset ``name`` (a copy), for ``machine`` (a
+    :class:`~stewart_env.machine.Machine`; None: Table I, for which the preset is written).
+
+    On another machine the realistic preset follows the size rules of docs/machines.md, as the
+    gain box does: with ``F`` the machine's largest static leg load at home (no payload), ``S``
+    its stroke span and ``ts`` its time scale, and ``_I`` Table I's values (880.4 N, 0.95 m, 1):
+
+    * ``force_limit`` x ``F / F_I`` (5 x the static leg load, as on Table I);
+    * ``time_constant`` x ``ts``; ``control_period`` = the machine's integration step
+      (1 ms x ``ts``, a whole multiple of its dt) and the sensor ``delay`` one period;
+    * ``length_noise`` x ``S / S_I`` (the encoder's resolution relative to the stroke) and
+      ``rate_noise`` x ``(S / S_I) / ts`` (the length noise differentiated at the loop rate).
+
+    On Table I every factor is exactly 1, so the numbers are the written ones."""
     if name not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
     import copy
 
-    return copy.deepcopy(PRESETS[name])
+    p = copy.deepcopy(PRESETS[name])
+    if machine is None or not p:
+        return p
+    f, s, ts = preset_factors(machine)
+    a, sen = p.get("actuator"), p.get("sensor")
+    if a is not None:
+        a["force_limit"] = a["force_limit"] * f
+        a["time_constant"] = a["time_constant"] * ts
+    if "control_period" in p:
+        p["control_period"] = 1e-3 * ts  # = the machine's dt (DEFAULT_DT x time_scale), computed the same way
+    if sen is not None:
+        sen["length_noise"] = sen["length_noise"] * s
+        sen["rate_noise"] = sen["rate_noise"] * s / ts
+        if sen.get("delay"):
+            sen["delay"] = p.get("control_period", sen["delay"])
+    return p
+
+
+_F_TABLE1: list[float] = []
+
+
+def preset_factors(machine: Any) -> tuple[float, float, float]:
+    """``(F / F_I, S / S_I, ts)`` of :func:`preset`: force, stroke span and time factors from
+    Table I to ``machine``."""
+    from .model import StewartModel
+
+    t1 = StewartModel.table1()
+    if not _F_TABLE1:
+        _F_TABLE1.append(float(abs(t1.static_forces()).max()))
+    m = machine.model if machine.model.payload == 0 else machine.model.replace(payload=0.0)
+    f = float(abs(m.static_forces()).max()) / _F_TABLE1[0]
+    s = (m.stroke[1] - m.stroke[0]) / (t1.stroke[1] - t1.stroke[0])
+    return f, s, float(machine.task.time_scale)

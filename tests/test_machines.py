@@ -4,6 +4,7 @@ independence (dynamically similar machines get the same task and the same costs)
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -382,3 +383,56 @@ def test_agents_cli_and_a_profile_take_a_machine(tmp_path):
     names = [m["name"] for m in board["missions"]]
     assert names[0] == "step 0.016 m (training task)" and "step 8 mm" in names  # the suite at the machine's size
     assert all(r["machine"] == "lab-hexapod" for r in __import__("csv").DictReader((tmp_path / "board" / "leaderboard.csv").open()))
+
+
+def _micro_source_table() -> dict[str, float]:
+    """The source values quoted in docs/machines.md ("The micro-hexapod, from its source")."""
+    text = (Path(__file__).parent.parent / "docs" / "machines.md").read_text()
+    sec = text.split("### The micro-hexapod, from its source", 1)[1].split("How the file follows", 1)[0]
+    rows = re.findall(r"^\| `([A-Za-z.]+)` \| ([0-9.e+-]+) \|", sec, re.M)
+    return {k: float(v) for k, v in rows}
+
+
+def test_the_micro_hexapod_file_matches_the_source_values_quoted_in_the_docs():
+    """Each number of the shipped file recomputed from the quoted source values (commit ea06e05
+    of stewart-simscape), independently of docs/derive_machines.py: to 1e-9 relative (the file's
+    floats are the derivation's, written with repr; the recomputation uses closed forms)."""
+    S = _micro_source_table()
+    assert len(S) == 19 and S["Leg.stroke"] == 10e-3 and S["BP.leg.rad"] == 175.5
+    m = load_machine("micro-hexapod")
+    assert "ea06e05f3421479deb6be37e4680369fd48f9598" in m.source and "LEFT OUT" in m.source and "5e7 N/m" in m.source
+    mo, rel = m.model, dict(rel=1e-9)
+    # joints: radii and pair offsets
+    rb = np.linalg.norm(mo.base_joints[:, :2], axis=1)
+    rt = np.linalg.norm(mo.platform_joints[:, :2], axis=1)
+    assert rb == pytest.approx(S["BP.leg.rad"] * 1e-3, **rel) and rt == pytest.approx(S["TP.leg.rad"] * 1e-3, **rel)
+    ang_b = np.degrees(np.arctan2(mo.base_joints[:, 1], mo.base_joints[:, 0]))
+    assert abs(ang_b[1] - ang_b[0]) == pytest.approx(2 * S["BP.leg.ang"], **rel)
+    # the joint-to-joint height: 350 - 26 - 26 - 25 - 17 - (27 - 25) - (27 - 17) = 244 mm
+    height = (S["stewart.h"] - S["BP.thickness"] - S["TP.thickness"] - S["Leg.sphere.bottom"] - S["Leg.sphere.top"]
+              - (S["SP.height.bottom"] - S["Leg.sphere.bottom"]) - (S["SP.height.top"] - S["Leg.sphere.top"])) * 1e-3  # fmt: skip
+    assert height == pytest.approx(0.244)
+    z_joint = mo.home[2] + mo.platform_joints[0, 2]
+    assert np.all(mo.platform_joints[:, 2] == mo.platform_joints[0, 2]) and z_joint == pytest.approx(height, **rel)
+    # the stroke: +-Leg.stroke around the home length
+    L0 = mo.home_leg_lengths
+    assert mo.stroke[0] == pytest.approx(L0.mean() - S["Leg.stroke"], **rel) and mo.stroke[1] == pytest.approx(L0.mean() + S["Leg.stroke"], **rel)
+    # the moving platform: plate annulus + six supports (0 <= z <= 10 + r mm, r <= 17 mm:
+    # V = 2 pi (5 r^2 + r^3 / 3) at r = 17, in mm^3), its centre of mass the platform frame's origin
+    rho = S["TP.density"]
+    plate = rho * np.pi * ((S["TP.rad.ext"] * 1e-3) ** 2 - (S["TP.rad.int"] * 1e-3) ** 2) * S["TP.thickness"] * 1e-3
+    t, r = S["SP.height.top"] - S["Leg.sphere.top"], S["Leg.rad.top"]
+    sup = rho * 2 * np.pi * (t / 2 * r**2 + r**3 / 3) * 1e-9
+    assert sup == pytest.approx(0.155, abs=5e-4) and mo.platform_mass == pytest.approx(plate + 6 * sup, **rel)
+    zc_sup = np.pi * (t**2 / 2 * r**2 + 2 * t * r**3 / 3 + r**4 / 4) / (2 * np.pi * (t / 2 * r**2 + r**3 / 3))  # mm, from the plate side
+    z_sup = (S["SP.height.top"] - zc_sup) * 1e-3  # above the joint
+    z_com = (plate * (S["SP.height.top"] + S["TP.thickness"] / 2) * 1e-3 + 6 * sup * z_sup) / (plate + 6 * sup)
+    assert -mo.platform_joints[0, 2] == pytest.approx(z_com, rel=1e-6)  # the derivation integrates the support numerically
+    # the struts carry their joint spheres
+    ball = lambda rr: rho * 4 / 3 * np.pi * (rr * 1e-3) ** 3  # noqa: E731
+    Ll = L0.mean() / 1.5
+    rbo, rto = S["Leg.rad.bottom"] * 1e-3, S["Leg.rad.top"] * 1e-3
+    lower = S["Leg.density"] * np.pi * (rbo**2 * 0.2 * Ll + (rbo**2 - rto**2) * 0.8 * Ll) + ball(S["Leg.sphere.bottom"])
+    upper = S["Leg.density"] * np.pi * rto**2 * Ll + ball(S["Leg.sphere.top"])
+    assert ball(25) == pytest.approx(0.5236, abs=1e-4) and ball(17) == pytest.approx(0.1646, abs=1e-4)
+    assert mo.lower_mass == pytest.approx(lower, **rel) and mo.upper_mass == pytest.approx(upper, **rel)

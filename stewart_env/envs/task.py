@@ -116,15 +116,25 @@ class TaskConfig:
         if unknown:
             raise TypeError(f"unknown task argument(s) {unknown}; valid: {names}")
         machine = _resolve_machine(kw.get("machine"), kw.get("geometry"))
-        if kw.get("preset") is not None:  # the preset's arguments, unless given explicitly
-            for k, v in preset(kw["preset"]).items():
-                kw.setdefault(k, v)
-        # then the machine file's actuator and sensor, unless given explicitly or by the preset
+        src = f"machine file {machine.path}" if machine.path else f"machine {machine.name!r}"
+        # the actuator, sensor and controller: an argument, else the machine file's own table,
+        # else the preset's (scaled to the machine), else ideal
+        sources: dict[str, str] = {}
         from_machine = []
         for k in ("actuator", "sensor", "control_period"):
-            if kw.get(k) is None and getattr(machine, k) is not None:
+            if kw.get(k) is not None:
+                sources[k] = "argument"
+            elif getattr(machine, k) is not None:
                 kw[k] = getattr(machine, k)
                 from_machine.append(k)
+                sources[k] = src
+        if kw.get("preset") is not None:
+            for k, v in preset(kw["preset"], machine).items():
+                if kw.get(k) is None:
+                    kw[k] = v
+                    sources[k] = f"preset {kw['preset']!r}" + ("" if machine.name == "table1" and not machine.path else f" scaled to {machine.name}")
+        for k in ("actuator", "sensor", "control_period"):
+            sources.setdefault(k, "ideal" if k != "control_period" else "continuous")
         kw["actuator"] = Actuator.make(kw.get("actuator"))
         kw["sensor"] = Sensor.make(kw.get("sensor"))
         kw["randomise"] = _check_randomise(kw.get("randomise"))
@@ -144,7 +154,7 @@ class TaskConfig:
         cfg = cls(**kw)
         object.__setattr__(cfg, "_machine", machine)
         ts = machine.task.time_scale
-        src = f"machine file {machine.path}" if machine.path else f"machine {machine.name!r}"
+        object.__setattr__(cfg, "sources", sources)
         # where each value the caller did not give comes from, for the error messages
         derived = {k: f"from {src}'s [task] {k}" for k in ("step_amplitude", "circle_radius") if getattr(cfg, k) is None}
         if cfg.circle_period is None:
@@ -235,6 +245,16 @@ class TaskConfig:
         r = self.sensor.delay / dt
         if abs(r - round(r)) > 1e-6:
             raise ValueError(f"sensor delay ({self.sensor.delay} s) must be a multiple of dt ({dt} s)")
+        flim = self.actuator.force_limit
+        if flim is not None:  # no gain holds a platform whose weight the actuators cannot carry
+            top = self.payload if self.payload_range is None else max(self.payload_range)
+            m0 = self._machine.model
+            F = float(np.abs((m0 if top == m0.payload else m0.replace(payload=top)).static_forces()).max())
+            if flim < F:
+                raise ValueError(
+                    f"actuator force_limit {flim:.6g} N{self._origin('actuator')} is below the static leg load at home, {F:.6g} N "
+                    f"(payload {top:g} kg): no gains can hold the platform; the limit must be at least that"
+                )
         if 0 < self.actuator.time_constant < dt * (1 - 1e-9):
             raise ValueError(f"actuator time_constant ({self.actuator.time_constant} s) must be 0 or >= dt ({dt} s)")
         tau_range = (self.randomise or {}).get("time_constant")
