@@ -1,4 +1,4 @@
-"""``python -m evaluation [run] --profile quick|paper|FILE`` and ``python -m evaluation paper-figures``."""
+"""``python -m evaluation [run] --profile quick|paper|FILE``, ``python -m evaluation paper-figures`` and ``python -m evaluation site``."""
 
 from __future__ import annotations
 
@@ -14,6 +14,10 @@ def main(argv: list[str] | None = None) -> int:
         from .reproduction import main as repro
 
         return repro(argv[1:])
+    if argv and argv[0] == "site":
+        from .site import main as site
+
+        return site(argv[1:])
     if argv and argv[0] == "run":
         argv = argv[1:]
     ap = argparse.ArgumentParser(prog="python -m evaluation", description="Run a leaderboard profile and write results/leaderboard.{md,json,csv} and figures.")

@@ -106,7 +106,7 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self._write_obs()
         if self.render_mode == "human":
             self.render()
-        return obs.copy(), {"payload": self._payload, "sources": self.task.sources}
+        return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
     def _start_rollout(self, kp: np.ndarray) -> ClosedLoopRollout:
         kw = self._sim_kwargs()

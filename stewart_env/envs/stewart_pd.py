@@ -117,7 +117,7 @@ class StewartPDEnv(StewartTaskEnv):
         self._last = None
         if self.render_mode == "human":
             self.render()
-        return self._obs(), {"payload": self._payload, "sources": self.task.sources}
+        return self._obs(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
     def step(self, action: Any):
         if self._needs_reset:
