@@ -164,6 +164,7 @@ class Tuner:
         on_iteration: Callable[[RunState], None] | None = None,
         stop_after: int | None = None,
         tasks: list[dict] | None = None,
+        penalty=None,
     ) -> TuneResult:
         """Tune within ``budget`` episodes. With ``checkpoint`` a state file is written after every
         iteration; ``resume`` continues from it (a larger budget continues the same run) and
@@ -176,7 +177,9 @@ class Tuner:
             raise ValueError(f"budget must be >= 1 episode, got {budget}")
         if tasks is not None and not self.supports_tasks:
             raise ValueError(f"{self.name} drives its environment itself and cannot tune on a set of tasks; use ga, cmaes or random")
-        evaluator = Evaluator(self.env_id, env_kwargs, seed=seed, backend=backend, address=address, tasks=tasks)
+        if penalty is not None and not self.supports_tasks:
+            raise ValueError(f"{self.name} drives its environment itself and cannot tune subject to requirements; use a tuner that scores gain sets (cmaes, ga, ...)")
+        evaluator = Evaluator(self.env_id, env_kwargs, seed=seed, backend=backend, address=address, tasks=tasks, penalty=penalty)
         state = None
         if resume:
             if not checkpoint or not os.path.exists(checkpoint):
@@ -189,6 +192,7 @@ class Tuner:
                 for key, was, now in (("agent", saved.get("agent"), self.name), ("seed", saved.get("seed"), seed),
                                       ("env_kwargs", saved.get("env_kwargs"), evaluator.env_kwargs),
                                       ("tasks", saved.get("tasks"), evaluator.tasks),
+                                      ("requirements", saved.get("requirements"), getattr(penalty, "spec", None)),
                                       ("options", saved.get("config"), self.config))  # fmt: skip
                 if json_safe(was) != json_safe(now)
             ]
@@ -227,7 +231,8 @@ class Tuner:
     def save(self, path: str, state: RunState, seed: int, evaluator: Evaluator) -> None:
         from . import checkpoint as ck
 
-        identity = {"agent": self.name, "seed": seed, "env_kwargs": json_safe(evaluator.env_kwargs), "tasks": json_safe(evaluator.tasks), "config": json_safe(self.config)}
+        identity = {"agent": self.name, "seed": seed, "env_kwargs": json_safe(evaluator.env_kwargs), "tasks": json_safe(evaluator.tasks), "config": json_safe(self.config),
+                    "requirements": json_safe(getattr(evaluator.penalty, "spec", None))}  # fmt: skip
         try:
             ck.save(path, identity, state)
         except (TypeError, AttributeError, pickle.PicklingError) as e:

@@ -98,6 +98,7 @@ def run_agent(
     progress: bool = True,
     stop_after: int | None = None,
     tasks: list[dict] | None = None,
+    penalty=None,
 ) -> dict:
     """Run one (agent, seed) and write its files under ``out``; returns the result dict.
 
@@ -121,10 +122,10 @@ def run_agent(
                 raise FileExistsError(f"{out} already holds a run ({', '.join(present)}); pass --resume to continue it or --overwrite to start again")
             for f in present:
                 os.remove(os.path.join(out, f))
-        return _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks)
+        return _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks, penalty)
 
 
-def _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks=None) -> dict:
+def _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks=None, penalty=None) -> dict:
     hist_path = os.path.join(out, "history.jsonl")
     bar = None
     if progress and sys.stderr.isatty():
@@ -145,7 +146,7 @@ def _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backe
     try:
         res = tuner.run(
             budget, seed, env_kwargs=env_kwargs, backend=backend, address=address, checkpoint=ckpt,
-            resume=resume, on_iteration=on_iteration, stop_after=stop_after, tasks=tasks,
+            resume=resume, on_iteration=on_iteration, stop_after=stop_after, tasks=tasks, penalty=penalty,
         )  # fmt: skip
     except SystemExit as e:  # a tuner (or a library it calls) exiting is its failure, never a quiet exit 0
         raise TunerError(f"{agent}: the tuner raised SystemExit({e.code!r}) during its run; no result was written") from None

@@ -101,6 +101,7 @@ class Evaluator:
         address: str | None = None,
         num_workers: int | None = None,
         tasks: Sequence[dict] | None = None,
+        penalty=None,
     ):
         if backend not in ("local", "ray"):
             raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
@@ -117,6 +118,10 @@ class Evaluator:
         else:
             self.tasks = None
             self._frozen_tasks = [self._frozen]
+        #: a callable ``penalty(actions, infos) -> (n,) costs`` added to every cost (tuning subject
+        #: to requirements, :class:`agents.certificate.RequirementPenalty`); its ``spec`` is part
+        #: of the run's identity
+        self.penalty = penalty
         self.seed = int(seed)
         self.seed_base = episode_seed_base(seed)
         self.backend = backend
@@ -166,6 +171,8 @@ class Evaluator:
         per_task = [self._evaluate_one(frozen, actions, first) for frozen in self._frozen_tasks]
         self.sim_time_s += time.perf_counter() - t
         self.episodes += n
+        if self.penalty is not None:
+            per_task = [self._penalised(actions, c, i) for c, i in per_task]
         if self.tasks is None:
             return per_task[0]
         C = np.array([c for c, _ in per_task])  # (tasks, n)
@@ -175,6 +182,11 @@ class Evaluator:
             why = next((f"task {j} {self.tasks[j]!r}: {f}" for j, f in enumerate(fails) if f), None)
             infos.append(dict(per_task[0][1][i], task_costs=C[:, i].tolist(), task_failures=fails, failure=why))
         return C.mean(axis=0), infos
+
+    def _penalised(self, actions: np.ndarray, costs: np.ndarray, infos: list[dict]) -> tuple[np.ndarray, list[dict]]:
+        pen = np.asarray(self.penalty(actions, infos), float)
+        infos = [dict(info, unpenalised_cost=float(c), requirement_penalty=float(p)) for info, c, p in zip(infos, costs, pen)]
+        return np.asarray(costs, float) + pen, infos
 
     def _evaluate_one(self, frozen: tuple, actions: np.ndarray, first: int) -> tuple[np.ndarray, list[dict]]:
         n = actions.shape[0]

@@ -1,6 +1,7 @@
 """The engineer's command: tune the PD gains of a machine and hand back gains and a report.
 
     stewart-tune MACHINE --agent cmaes --budget N --seed S --out DIR [--robust] [--resume]
+                 [--preset realistic] [--requirements FILE] [--control-period S] [--no-certificate]
     python -m agents tune MACHINE ...          (the same)
 
 ``MACHINE`` is a shipped machine name (``stewart_env.machine.machine_names()``) or the path of a
@@ -10,6 +11,10 @@ circle, both also at half the machine's payload range: the mean cost of the four
 
 * ``DIR/gains.json``: Kp and Kd per leg with units, the cost and how they were found;
 * ``DIR/gains.toml``: a snippet of one table per leg, ready to paste into a controller file;
+* ``DIR/gains.yaml``: a ros2_control ``pid_controller`` parameter file; ``DIR/gains.m``: a
+  MATLAB script with the gains, the machine and the actuator (:mod:`agents.export`);
+* ``DIR/certificate.json``: the margins and requirement checks over the workspace grid
+  (:mod:`agents.certificate`; ``--requirements FILE`` or the machine file's ``[requirements]``);
 * ``DIR/report.md`` with PNG figures (``DIR/figures/``): the machine's parameters, each leg's
   step response with the 2 % band, overshoot, settling time, steady-state error and peak force
   against the actuator limit, the circle's tracking error, the static leg loads and a workspace
@@ -65,10 +70,20 @@ def tune(
     progress: bool = True,
     figures: bool = True,
     control_period: float | None = None,
+    requirements=None,
+    certificate: bool = True,
+    preset: str | None = None,
+    penalise: bool = True,
 ) -> dict:
     """Tune ``machine`` with ``agent`` and write the gains and the report under ``out``; returns
     the contents of ``gains.json``. ``control_period`` (s) samples the controller (default: the
-    machine file's ``[controller]`` table; a continuous PD without one)."""
+    machine file's ``[controller]`` table; a continuous PD without one). ``requirements`` (a
+    :class:`~stewart_env.requirements.Requirements`; default the machine file's
+    ``[requirements]``) are checked over the workspace certificate (``certificate``), whose
+    summary goes into ``gains.json`` and the report and whose every point into
+    ``certificate.json``; ``preset`` runs the machine under an environment preset
+    (``"realistic"``). With requirements the cost is tuned subject to them (``penalise``: the
+    penalty of :class:`~agents.certificate.RequirementPenalty`; ``False`` only checks them)."""
     from stewart_env.machine import load_machine
 
     from .cli import run_agent
@@ -78,11 +93,20 @@ def tune(
     spec = _machine_arg(machine)
     mach = load_machine(spec)
     env_kwargs: dict = {"machine": spec}
+    if preset is not None:
+        env_kwargs["preset"] = preset
     if control_period is not None:
         env_kwargs["control_period"] = float(control_period)
+    req = requirements if requirements is not None else mach.requirements
     tasks = robust_tasks(mach) if robust else None
     run_dir = os.path.join(out, "run")
-    res = run_agent(agent, budget, seed, run_dir, resume=resume, overwrite=overwrite, config=config, env_kwargs=env_kwargs, progress=progress, tasks=tasks)
+    penalty = None
+    if penalise and req is not None and not req.empty:  # tune subject to the requirements (agents.certificate.RequirementPenalty)
+        from .certificate import RequirementPenalty
+
+        penalty = RequirementPenalty(spec, env_kwargs, req)
+    res = run_agent(agent, budget, seed, run_dir, resume=resume, overwrite=overwrite, config=config, env_kwargs=env_kwargs, progress=progress, tasks=tasks,
+                    penalty=penalty)  # fmt: skip
     gains = {
         "machine": mach.name,
         "machine_file": mach.path,
@@ -90,7 +114,8 @@ def tune(
         "seed": int(seed),
         "budget": int(budget),
         "episodes_used": int(res["episodes_used"]),
-        "objective": "mean cost of the robust task set" if robust else "cost of the nominal step (StewartPD-v1)",
+        "objective": ("mean cost of the robust task set" if robust else "cost of the nominal step (StewartPD-v1)")
+        + (" + requirement penalty (10 x relative violations at home)" if penalty is not None else ""),
         "tasks": tasks or [{}],
         "cost": float(res["cost"]),
         "kp": [float(v) for v in res["kp"]],
@@ -100,11 +125,29 @@ def tune(
         # why the best rollout failed (None when it did not): such gains are not fit for a controller
         "failure": res.get("failure"),
         # the sampled controller's period (s) the gains were tuned for; None: a continuous PD
-        "control_period": env_kwargs.get("control_period", mach.control_period),
+        "control_period": _task(spec, env_kwargs).control_period,
     }
+    gains["env_kwargs"] = {k: v for k, v in env_kwargs.items() if k != "machine"}
+    cert = None
+    if certificate:
+        from .certificate import certify
+
+        cert = certify(mach, gains["kp"], gains["kd"], req, env_kwargs=gains["env_kwargs"])
+        atomic_json(os.path.join(out, "certificate.json"), cert)
+        gains["requirements"] = cert["checks"]
+        gains["requirements_passed"] = cert["passed"] if req is not None and not req.empty else None
+        gains["margins"] = {"gain_margin_min_db": min((p["gain_margin_min_db"] for p in cert["points"] if "gain_margin_min_db" in p), default=None),
+                            "phase_margin_min_deg": min((p["phase_margin_min_deg"] for p in cert["points"] if "phase_margin_min_deg" in p), default=None),
+                            "disk_margin_min": min((p["disk_margin"] for p in cert["points"] if p.get("disk_margin") is not None), default=None),
+                            "stable_everywhere": all(p.get("stable") for p in cert["points"]), "worst_loop": cert["worst_loop"]}  # fmt: skip
     atomic_json(os.path.join(out, "gains.json"), gains)
     atomic_write(os.path.join(out, "gains.toml"), gains_toml(gains).encode())
-    write_report(mach, spec, gains, out, figures=figures)
+    from .export import matlab_script, ros2_pid_yaml
+
+    task = _task(spec, gains["env_kwargs"])
+    atomic_write(os.path.join(out, "gains.yaml"), ros2_pid_yaml(gains, list(mach.joint_names) if mach.joint_names else None).encode())
+    atomic_write(os.path.join(out, "gains.m"), matlab_script(gains, mach, task.actuator, task.sensor).encode())
+    write_report(mach, spec, gains, out, figures=figures, certificate=cert)
     return gains
 
 
@@ -117,6 +160,12 @@ def _comment(v: str) -> str:
     """``v`` fit for a one-line TOML comment: control characters (a newline would end the comment
     and leave the rest as TOML) written as escapes."""
     return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in str(v))
+
+
+def _task(spec: str, env_kwargs: dict):
+    from stewart_env.envs.task import TaskConfig
+
+    return TaskConfig.build(**{**env_kwargs, "machine": spec})
 
 
 def gains_toml(g: dict) -> str:
@@ -139,31 +188,14 @@ def gains_toml(g: dict) -> str:
 # ---------------------------------------------------------------------------- the report
 
 
-def _leg_step_metrics(traj, A: float, band: float) -> list[dict]:
-    """Per-leg numbers of a leg-step response: overshoot (fraction of the leg's step), settling
-    time (last exit from +-band*A around the final value), steady-state error (m), peak force."""
-    out = []
-    t = traj.t
-    for i in range(6):
-        L, Lr = traj.L[:, i], traj.L_ref[:, i]
-        d = Lr[-1] - L[0]
-        y = (L - L[0]) / d if abs(d) > 0 else np.zeros_like(L)
-        outside = np.flatnonzero(np.abs(L - L[-1]) > band * A)
-        ts = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < t.size else (float(t[-1]) if outside.size else 0.0)
-        out.append({
-            "leg": i + 1, "step": float(d), "overshoot": float(max(0.0, y.max() - 1.0)), "settling_time": ts,
-            "steady_state_error": float(abs(Lr[-1] - L[-1])), "peak_force": float(np.abs(traj.F[:, i]).max()),
-        })  # fmt: skip
-    return out
-
-
 def _fmt_len(v: float, scale: float) -> str:
     """A length in the unit that suits the machine: mm below 1 m strokes, m otherwise."""
     return f"{v * 1e3:.4g} mm" if scale < 1.0 else f"{v:.4g} m"
 
 
-def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = True) -> str:
-    """``out/report.md`` (and ``out/figures/*.png``) for ``gains`` on ``machine``."""
+def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = True, certificate: dict | None = None) -> str:
+    """``out/report.md`` (and ``out/figures/*.png``) for ``gains`` on ``machine``, with the
+    requirement table and the workspace margins of ``certificate``."""
     import gymnasium as gym
 
     import stewart_env  # noqa: F401
@@ -178,8 +210,10 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     action = machine.gains.to_action(kp, kd)
 
     def episode(**kw):
-        cp = {"control_period": gains["control_period"]} if gains.get("control_period") is not None else {}
-        env = gym.make("StewartPD-v1", machine=spec, **cp, **kw)
+        extra = dict(gains.get("env_kwargs") or {})
+        if gains.get("control_period") is not None:
+            extra["control_period"] = gains["control_period"]
+        env = gym.make("StewartPD-v1", machine=spec, **extra, **kw)
         env.reset(seed=0)
         info = env.step(action)[4]
         u = env.unwrapped
@@ -189,7 +223,9 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     step_env, step_info, step = episode()
     circ_env, circ_info, circ = episode(mission="circle")
     A = step_env.task.scale
-    legs = _leg_step_metrics(step, A, SETTLING_BAND)
+    from .certificate import leg_step_metrics
+
+    legs = leg_step_metrics(step, A, SETTLING_BAND)
     act = step_env.task.actuator
     limit = act.force_limit
     # static loads at home, no payload and the largest payload
@@ -296,7 +332,11 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
         L += ["", f"Source: {machine.source}"]
     L += ["", "## Gains", "", "| leg | Kp (N/m) | Kd (N s/m) |", "| --- | --- | --- |"]
     L += [f"| {i + 1} | {kp[i]:.6g} | {kd[i]:.6g} |" for i in range(6)]
-    L += ["", "The same gains as a controller snippet: `gains.toml`; with units and provenance: `gains.json`.", ""]
+    L += ["", "The same gains as a controller snippet: `gains.toml`; as a ros2_control `pid_controller` parameter file: `gains.yaml`; "
+          "as a MATLAB script with the machine and the actuator: `gains.m`; with units and provenance: `gains.json`. Sign convention: "
+          "force = Kp (L_ref - L) + Kd (dL_ref - dL), in N, lengths in m.", ""]  # fmt: skip
+    if certificate is not None:
+        L += _certificate_sections(certificate, machine, fig_dir if figures else None, S)
     L += ["## Step response", "",
           f"Every leg stepped by {_fmt_len(A, S)} from home over {step_env.task.t_end:g} s; the band is +-2 % of the step around the final value "
           f"(the settling criterion of the cost). Cost {step_info['cost']:.6g}: the terms of eq. 16 are the weighted error integral "
@@ -328,6 +368,117 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     return path_md
 
 
+def _fmt_req(key: str, v, S: float) -> str:
+    if v is None:
+        return "-"
+    if key in ("steady_state_error_max", "tracking_error_max"):
+        return _fmt_len(v, S)
+    if key in ("overshoot_max", "peak_force_fraction_max"):
+        return f"{100 * v:.2f} %"
+    if key == "settling_time_max":
+        return f"{v:.4g} s"
+    if key == "gain_margin_min_db":
+        return f"{v:.2f} dB"
+    if key == "phase_margin_min_deg":
+        return f"{v:.1f} deg"
+    return f"{v:.3f}"
+
+
+def _pose_str(q) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in q) + "]"
+
+
+def _certificate_sections(cert: dict, machine, fig_dir: str | None, S: float) -> list[str]:
+    """The report's requirement table, workspace margins, map and Bode plot of the worst loop."""
+    L = ["## Requirements over the workspace", ""]
+    req_set = [c for c in cert["checks"] if c["limit"] is not None]
+    L += [f"Checked at {len(cert['poses'])} poses x {len(cert['payloads'])} payloads ({', '.join(f'{p:g}' for p in cert['payloads'])} kg) on the "
+          f"machine's task (actuator, sensor and controller from: {', '.join(f'{k} {v}' for k, v in cert['task']['sources'].items())}); "
+          "each requirement per leg, its worst value and where it occurs (pose index as in the margin table below).", ""]  # fmt: skip
+    L += ["| requirement | limit | worst measured | where (pose, payload, leg) | result |", "| --- | --- | --- | --- | --- |"]
+    for c in cert["checks"]:
+        where = "-" if c.get("pose") is None else f"pose {c['pose_index']}, {c['payload']:g} kg" + (f", leg {c['leg']}" if c.get("leg") else "")
+        res = "-" if c["pass"] is None else ("PASS" if c["pass"] else f"**FAIL** (by {_fmt_req(c['key'], abs(c['by']), S) if c.get('by') is not None else '?'})")
+        L.append(f"| {c['what']} ({c['key']}) | {_fmt_req(c['key'], c['limit'], S)} | {_fmt_req(c['key'], c['worst'], S)} | {where} | {res} |")
+    if req_set:
+        failed = [c for c in req_set if c["pass"] is False]
+        L += ["", ("All requirements are met everywhere on the grid." if not failed else
+                   "Not met: " + "; ".join(f"{c['what']} ({_fmt_req(c['key'], c['worst'], S)} against {_fmt_req(c['key'], c['limit'], S)})" for c in failed) + ".")]  # fmt: skip
+    else:
+        L += ["", "No `[requirements]` were given: the table shows the measured values (give limits in the machine file's `[requirements]` or with `--requirements FILE`)."]
+    L += ["", "## Stability margins over the workspace", "",
+          "Each leg's loop broken at its actuator with the other five closed (python-control's `stability_margins` on the linearised loop: "
+          "the mass matrix and gravity's stiffness at the rest pose, the actuator lag, the sensor delay and the zero-order-hold controller); "
+          "the disk margin is the multi-loop one (all six loops at once).", "",
+          "| pose | payload (kg) | stable | smallest gain margin (dB, leg) | smallest phase margin (deg) | disk margin |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for p in cert["points"]:
+        if "legs" not in p:
+            L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | no linear model: {p.get('linear_error', '')} | - | - | - |")
+            continue
+        dm = "-" if p.get("disk_margin") is None else f"{p['disk_margin']:.3f}"
+        L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | {'yes' if p['stable'] else '**no**'} | "
+                 f"{p['gain_margin_min_db']:.2f} (leg {p['worst_leg']}) | {p['phase_margin_min_deg']:.1f} | {dm} |")
+    if fig_dir is not None and cert["worst_loop"] is not None:
+        _certificate_figures(cert, machine, fig_dir)
+        w = cert["worst_loop"]
+        L += ["", f"The smallest gain margin is at pose {w['pose_index']} {_pose_str(w['pose'])} with {w['payload']:g} kg, leg {w['leg']}.", "",
+              "![gain margin over the workspace](figures/margin_map.png)", "", "![Bode plot of the worst loop](figures/bode_worst_loop.png)"]  # fmt: skip
+    return L + [""]
+
+
+def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from stewart_env.linear import closed_loop, frequency_grid
+    from stewart_env.simulator import hold_equilibrium
+
+    os.makedirs(fig_dir, exist_ok=True)
+    P, W = cert["poses"], cert["payloads"]
+    Z = np.full((len(P), len(W)), np.nan)
+    for p in cert["points"]:
+        if "gain_margin_min_db" in p:
+            Z[p["pose_index"], W.index(p["payload"])] = p["gain_margin_min_db"]
+    fig, ax = plt.subplots(figsize=(6.5, 0.5 * len(P) + 1.6))
+    im = ax.imshow(Z, aspect="auto", cmap="viridis")
+    for i in range(len(P)):
+        for j in range(len(W)):
+            if np.isfinite(Z[i, j]):
+                ax.text(j, i, f"{Z[i, j]:.1f}", ha="center", va="center", color="w", fontsize=8)
+    ax.set_xticks(range(len(W)), [f"{w:g} kg" for w in W])
+    ax.set_yticks(range(len(P)), [f"{i}: {_pose_str(q)}" for i, q in enumerate(P)], fontsize=7)
+    fig.colorbar(im, ax=ax, label="smallest leg gain margin (dB)")
+    ax.set_title("gain margin over the workspace (poses x payloads)")
+    fig.tight_layout()
+    atomic_savefig(fig, os.path.join(fig_dir, "margin_map.png"), dpi=110)
+    plt.close(fig)
+    w = cert["worst_loop"]
+    t = cert["task"]
+    model = machine.model.replace(payload=w["payload"])
+    g = cert["gains"]
+    q_eq = hold_equilibrium(model, g["kp"], w["pose"])
+    cl = closed_loop(model, g["kp"], g["kd"], q_eq, actuator=t["actuator"], sensor=t["sensor"], control_period=t["control_period"])
+    om = frequency_grid(cl)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        H = np.asarray(cl.leg_loop(w["leg"] - 1).frequency_response(om).fresp).ravel()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    a1.semilogx(om, 20 * np.log10(np.abs(H)))
+    a1.axhline(0, color="k", lw=0.7)
+    a1.set_ylabel("|L| (dB)")
+    a2.semilogx(om, np.degrees(np.unwrap(np.angle(H))))
+    a2.axhline(-180, color="k", lw=0.7)
+    a2.set(xlabel="frequency (rad/s)", ylabel="phase (deg)")
+    a1.set_title(f"leg {w['leg']}'s loop (the others closed) at pose {w['pose_index']}, {w['payload']:g} kg")
+    fig.tight_layout()
+    atomic_savefig(fig, os.path.join(fig_dir, "bode_worst_loop.png"), dpi=110)
+    plt.close(fig)
+
+
 # ---------------------------------------------------------------------------- command line
 
 
@@ -344,6 +495,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", help="tuner options (YAML/TOML/JSON)")
     ap.add_argument("--control-period", type=float, metavar="SECONDS",
                     help="sample the PD controller at this period (default: the machine file's [controller] control_period; needed by a noisy or delayed [sensor])")
+    ap.add_argument("--preset", help="an environment preset for the machine's task (realistic: the scaled actuator, sensor and controller)")
+    ap.add_argument("--requirements", metavar="FILE", help="a TOML file with a [requirements] table (default: the machine file's own)")
+    ap.add_argument("--no-certificate", action="store_true", help="skip the margins and requirement checks over the workspace")
+    ap.add_argument("--check-only", action="store_true", help="check the requirements without tuning subject to them (default: tune with their penalty)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-figures", action="store_true", help="write report.md without the PNG figures")
     a = ap.parse_args(argv)
@@ -354,10 +509,12 @@ def main(argv: list[str] | None = None) -> int:
     from .cli import EXIT_FAILED_RUN, _load_config
 
     try:
+        req = _load_requirements(a.requirements) if a.requirements else None
         g = tune(
             a.machine, agent=a.agent, budget=a.budget, seed=a.seed, out=a.out, robust=a.robust, resume=a.resume,
             overwrite=a.overwrite, config=_load_config(a.config, a.agent), progress=not a.no_progress, figures=not a.no_figures,
-            control_period=a.control_period,
+            control_period=a.control_period, requirements=req, certificate=not a.no_certificate, preset=a.preset,
+            penalise=not a.check_only,
         )  # fmt: skip
     except (ValueError, TypeError, OSError, LockedError, TunerError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -375,7 +532,31 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{g['machine']}: cost {g['cost']:.6g} after {g['episodes_used']} episodes -> {os.path.join(a.out, 'gains.json')}, "
           f"{os.path.join(a.out, 'gains.toml')}, {os.path.join(a.out, 'report.md')}")
     print(json.dumps({"kp": g["kp"], "kd": g["kd"]}))
+    if g.get("requirements_passed") is False:
+        bad = [c for c in g["requirements"] if c["pass"] is False]
+        print("error: requirements not met over the workspace: " + "; ".join(
+            f"{c['key']} worst {c['worst']:.6g} against {c['limit']:g} (by {abs(c['by']):.3g}) at pose {c['pose_index']}, {c['payload']:g} kg"
+            for c in bad) + f"; see {os.path.join(a.out, 'report.md')}", file=sys.stderr)  # fmt: skip
+        return EXIT_REQUIREMENTS_FAILED
     return 0
+
+
+#: the exit status of a tune whose gains miss a requirement somewhere on the workspace grid
+EXIT_REQUIREMENTS_FAILED = 6
+
+
+def _load_requirements(path: str):
+    """A :class:`~stewart_env.requirements.Requirements` from a TOML file: its ``[requirements]``
+    table, or its top-level keys; every error names the file."""
+    from stewart_env.machine import _parse
+    from stewart_env.requirements import Requirements
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"requirements file {path!r} does not exist")
+    with open(path, "rb") as f:
+        d = _parse(f.read(), path)
+    t = d.get("requirements", d)
+    return Requirements.from_table(t, where=f"requirements file {path}" + (" [requirements]" if "requirements" in d else ""))
 
 
 if __name__ == "__main__":  # pragma: no cover

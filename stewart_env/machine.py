@@ -11,7 +11,12 @@ A machine file (``format = 1``) holds
 * ``[actuator]``, ``[sensor]`` (optional): the fields of :class:`~stewart_env.actuators.Actuator`
   and :class:`~stewart_env.actuators.Sensor`;
 * ``[controller]`` (optional): ``control_period`` (s), the period of the machine's sampled PD
-  loop (needed by a ``[sensor]`` with noise or delay; the environments' ``control_period=``);
+  loop (needed by a ``[sensor]`` with noise or delay; the environments' ``control_period=``),
+  and ``joint_names`` (the six actuators' names in a controller's configuration, default
+  ``leg1`` ... ``leg6``);
+* ``[requirements]`` (optional): what the tuned controller must meet, where
+  (:class:`~stewart_env.requirements.Requirements`: overshoot, settling time, steady-state and
+  tracking errors, peak force, gain, phase and disk margins, the payloads and poses);
 * ``[task]`` (optional): the machine's nominal task, ``step_amplitude`` (m), ``circle_radius``
   (m), ``max_payload`` (kg), ``max_amplitude`` (m, the largest step or radius, and the
   normalisation of the observation's amplitude feature) and ``time_scale`` (the factor on the
@@ -61,8 +66,8 @@ __all__ = [
 
 FORMAT = 1
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(StewartModel))
-TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "controller", "task")
-CONTROLLER_KEYS = ("control_period",)
+TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "controller", "task", "requirements")
+CONTROLLER_KEYS = ("control_period", "joint_names")
 GAIN_KEYS = ("kp_bounds", "kd_bounds")
 TASK_KEYS = ("step_amplitude", "circle_radius", "max_payload", "max_amplitude", "time_scale")
 #: Rules for what a machine file leaves out (fractions of the stroke span ``L_max - L_min``).
@@ -117,6 +122,10 @@ class Machine:
     explicit: tuple[str, ...] = field(default=())
     #: the period of the machine's sampled controller (s; None: continuous PD), ``[controller]``
     control_period: float | None = None
+    #: the actuators' names in a controller configuration (``[controller] joint_names``)
+    joint_names: tuple[str, ...] | None = None
+    #: what a tuned controller must meet (``[requirements]``)
+    requirements: Any = None
 
     @property
     def name(self) -> str:
@@ -143,7 +152,7 @@ class Machine:
             check_plausible(model)
         except ValueError as e:
             raise MachineFileError(f"{where} [machine]: {e}") from None
-        explicit = tuple(k for k in ("gains", "actuator", "sensor", "controller", "task") if k in d)
+        explicit = tuple(k for k in ("gains", "actuator", "sensor", "controller", "task", "requirements") if k in d)
         gains = _table(d, "gains", GAIN_KEYS, where)
         try:
             box = derived_gain_box(model)
@@ -175,7 +184,21 @@ class Machine:
                 sen = Sensor.make(dict(_table(d, "sensor", tuple(Sensor.__dataclass_fields__), where)))
         except ValueError as e:
             raise MachineFileError(f"{where}: {e}") from None
-        cp = _table(d, "controller", CONTROLLER_KEYS, where).get("control_period")
+        ctrl = _table(d, "controller", CONTROLLER_KEYS, where)
+        cp = ctrl.get("control_period")
+        names = ctrl.get("joint_names")
+        if names is not None:
+            if not isinstance(names, list) or len(names) != 6 or len(set(names)) != 6 or not all(isinstance(n, str) and n.strip() for n in names):
+                raise MachineFileError(f"{where} [controller]: joint_names must be 6 distinct non-empty names, got {names!r}")
+            names = tuple(names)
+        req = None
+        if "requirements" in d:
+            from .requirements import Requirements
+
+            try:
+                req = Requirements.from_table(d["requirements"], where=f"{where} [requirements]")
+            except ValueError as e:
+                raise MachineFileError(str(e) if str(e).startswith(where) else f"{where} [requirements]: {e}") from None
         if cp is not None:
             dt = 1e-3 * mt.time_scale
             if isinstance(cp, bool) or not isinstance(cp, (int, float)) or not math.isfinite(cp) or not 0 < cp <= mt.time_scale:
@@ -184,7 +207,7 @@ class Machine:
             if abs(r - round(r)) > 1e-6 or round(r) < 1:
                 raise MachineFileError(f"{where} [controller]: control_period ({cp} s) must be a whole multiple of the machine's integration step ({dt:g} s = 1 ms x time_scale)")
             cp = float(cp)
-        return cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit, cp)
+        return cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit, cp, names, req)
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> "Machine":
@@ -211,8 +234,11 @@ class Machine:
             d["actuator"] = {k: v for k, v in self.actuator.to_dict().items() if v is not None}
         if self.sensor is not None:
             d["sensor"] = self.sensor.to_dict()
-        if self.control_period is not None:
-            d["controller"] = {"control_period": self.control_period}
+        ctrl = {k: v for k, v in (("control_period", self.control_period), ("joint_names", list(self.joint_names or []) or None)) if v is not None}
+        if ctrl:
+            d["controller"] = ctrl
+        if self.requirements is not None:
+            d["requirements"] = self.requirements.to_dict()
         d["task"] = {k: getattr(self.task, k) for k in TASK_KEYS}
         return d
 

@@ -20,7 +20,6 @@ import pytest
 
 import stewart_env  # noqa: F401
 from agents import run_agent
-from agents.base import TunerError
 from agents.tune import main as tune_main
 from stewart_env.machine import Machine, MachineFileError, load_machine
 
@@ -68,7 +67,7 @@ def test_each_bad_machine_file_gets_its_named_error(path):
 @pytest.mark.parametrize("name", ["lengths-in-millimetres", "kp-bounds-1e300", "time-scale-1e-6"])
 def test_stewart_tune_refuses_implausible_machines_and_writes_nothing(tmp_path, capsys, name):
     out = tmp_path / "out"
-    assert tune_main([str(DATA / "machines" / "bad" / f"{name}.toml"), "--budget", "5", "--out", str(out), "--no-progress", "--no-figures"]) == 2
+    assert tune_main([str(DATA / "machines" / "bad" / f"{name}.toml"), "--budget", "5", "--out", str(out), "--no-progress", "--no-figures", "--no-certificate"]) == 2
     assert re.search(_expected(DATA / "machines" / "bad" / f"{name}.toml"), capsys.readouterr().err)
     assert not (out / "gains.json").exists()
 
@@ -109,12 +108,34 @@ def test_a_machine_file_round_trips_every_optional_table(tmp_path):
 # ---------------------------------------------------------------- failed tunes and broken files
 
 
-def test_a_tune_whose_best_rollout_failed_exits_non_zero_and_says_so(tmp_path, capsys):
-    """A 1 N actuator cannot hold the platform: every rollout fails. stewart-tune exits 5, and
-    gains.json, gains.toml and report.md all carry the failure (the report leads with it)."""
+def _doomed_machine(tmp_path) -> str:
+    """Table I with a nominal step that ends 1 mm short of the stroke and a gain box whose every
+    corner is underdamped (damping ratio <= 0.18: overshoot >= 56 %): every rollout leaves the
+    stroke, whatever the gains."""
+    room = 1.9 - float(load_machine("table1").model.home_leg_lengths.max())
+    text = TABLE1_TEXT.replace('name = "table1"', 'name = "doomed"')
+    text = text.replace("kd_bounds = [1000.0, 100000.0]", "kd_bounds = [300.0, 1000.0]").replace("kp_bounds = [10000.0, 1000000.0]", "kp_bounds = [100000.0, 1000000.0]")
+    text = text.replace("step_amplitude = 0.1", f"step_amplitude = {room - 0.001!r}").replace("max_amplitude = 0.5", "max_amplitude = 0.9")
+    p = tmp_path / "doomed.toml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_an_actuator_that_cannot_hold_the_platform_is_refused_before_tuning(tmp_path, capsys):
+    """A 1 N actuator (issue: gains and exit 0 from 20 failed rollouts): refused when the
+    environment is made, naming the limit and the static load."""
     path = _table1_file(tmp_path, "weak", "\n[actuator]\nforce_limit = 1.0\n")
+    assert tune_main([path, "--budget", "12", "--out", str(tmp_path / "w"), "--no-progress", "--no-figures", "--no-certificate"]) == 2
+    assert re.search(r"force_limit 1 N \(actuator from machine file .*weak\.toml.*\) is below the static leg load at home, 880\.4", capsys.readouterr().err)
+    assert not (tmp_path / "w" / "gains.json").exists()
+
+
+def test_a_tune_whose_best_rollout_failed_exits_non_zero_and_says_so(tmp_path, capsys):
+    """Every rollout fails (the doomed machine): stewart-tune exits 5, and gains.json,
+    gains.toml and report.md all carry the failure (the report leads with it)."""
+    path = _doomed_machine(tmp_path)
     out = tmp_path / "out"
-    assert tune_main([path, "--budget", "12", "--seed", "0", "--out", str(out), "--no-progress", "--no-figures"]) == 5
+    assert tune_main([path, "--budget", "12", "--seed", "0", "--out", str(out), "--no-progress", "--no-figures", "--no-certificate"]) == 5
     assert "failed" in capsys.readouterr().err
     g = json.loads((out / "gains.json").read_text())
     assert g["failure"] and "stroke" in g["failure"]
@@ -131,7 +152,7 @@ def test_a_tune_whose_best_rollout_failed_exits_non_zero_and_says_so(tmp_path, c
 
 def test_a_tune_that_succeeds_records_no_failure_and_reports_cost_terms_as_terms(tmp_path):
     out = tmp_path / "ok"
-    assert tune_main(["table1", "--budget", "12", "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    assert tune_main(["table1", "--budget", "12", "--out", str(out), "--no-progress", "--no-figures", "--no-certificate"]) == 0
     assert json.loads((out / "gains.json").read_text())["failure"] is None
     report = (out / "report.md").read_text()
     assert "FAILED" not in report and "terms of the cost, not a settling time" in report
@@ -141,7 +162,7 @@ def test_every_file_stewart_tune_writes_parses_back_with_the_same_numbers(tmp_pa
     """A machine name with a quote and a newline used to break gains.toml."""
     path = _table1_file(tmp_path, 'a"b\nc')
     out = tmp_path / "out"
-    assert tune_main([path, "--budget", "12", "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    assert tune_main([path, "--budget", "12", "--out", str(out), "--no-progress", "--no-figures", "--no-certificate"]) == 0
     g = json.loads((out / "gains.json").read_text())
     t = tomllib.loads((out / "gains.toml").read_text())
     assert g["machine"] == t["machine"] == 'a"b\nc'
@@ -152,13 +173,13 @@ def test_every_file_stewart_tune_writes_parses_back_with_the_same_numbers(tmp_pa
 def test_a_sensor_in_a_machine_file_takes_its_control_period_from_the_file_or_the_cli(tmp_path, capsys):
     sensor = "\n[sensor]\nlength_noise = 1e-6\ndelay = 0.001\n"
     path = _table1_file(tmp_path, "noisy", sensor)
-    assert tune_main([path, "--budget", "6", "--out", str(tmp_path / "a"), "--no-progress", "--no-figures"]) == 2
+    assert tune_main([path, "--budget", "6", "--out", str(tmp_path / "a"), "--no-progress", "--no-figures", "--no-certificate"]) == 2
     err = capsys.readouterr().err
     assert path in err and "--control-period" in err and "[controller]" in err
     assert tune_main([path, "--budget", "6", "--out", str(tmp_path / "b"), "--no-progress", "--no-figures", "--control-period", "0.002"]) == 0
     assert json.loads((tmp_path / "b" / "gains.json").read_text())["control_period"] == 0.002
     with_ctrl = _table1_file(tmp_path, "noisy2", sensor + "\n[controller]\ncontrol_period = 0.001\n")
-    assert tune_main([with_ctrl, "--budget", "6", "--out", str(tmp_path / "c"), "--no-progress", "--no-figures"]) == 0
+    assert tune_main([with_ctrl, "--budget", "6", "--out", str(tmp_path / "c"), "--no-progress", "--no-figures", "--no-certificate"]) == 0
     assert json.loads((tmp_path / "c" / "gains.json").read_text())["control_period"] == 0.001
 
 

@@ -331,9 +331,9 @@ def test_stewart_tune_end_to_end_on_a_hand_written_machine(tmp_path):
         assert (out / "figures" / f"{fig}.png").stat().st_size > 5000
         assert f"figures/{fig}.png" in report
     # resume to a larger budget: the numbers of an uninterrupted run of that budget
-    assert tune_main([HAND_WRITTEN, "--budget", "70", "--seed", "3", "--out", str(out), "--resume", "--no-progress", "--no-figures"]) == 0
+    assert tune_main([HAND_WRITTEN, "--budget", "70", "--seed", "3", "--out", str(out), "--resume", "--no-progress", "--no-figures", "--no-certificate"]) == 0
     fresh = tmp_path / "fresh"
-    assert tune_main([HAND_WRITTEN, "--budget", "70", "--seed", "3", "--out", str(fresh), "--no-progress", "--no-figures"]) == 0
+    assert tune_main([HAND_WRITTEN, "--budget", "70", "--seed", "3", "--out", str(fresh), "--no-progress", "--no-figures", "--no-certificate"]) == 0
     a, b = (json.loads((d / "gains.json").read_text()) for d in (out, fresh))
     assert a["kp"] == b["kp"] and a["cost"] == b["cost"] and a["episodes_used"] == 70
     # refusing to overwrite a run, and a bad machine named
@@ -347,7 +347,7 @@ def test_stewart_tune_robust_tunes_on_the_task_set(tmp_path):
     from agents.tune import main as tune_main, robust_tasks
 
     out = tmp_path / "robust"
-    assert tune_main(["micro-hexapod", "--robust", "--budget", "16", "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    assert tune_main(["micro-hexapod", "--robust", "--budget", "16", "--out", str(out), "--no-progress", "--no-figures", "--no-certificate"]) == 0
     g = json.loads((out / "gains.json").read_text())
     assert g["tasks"] == robust_tasks(load_machine("micro-hexapod"))
     res = json.loads((out / "run" / "result.json").read_text())
@@ -375,7 +375,7 @@ def test_agents_cli_and_a_profile_take_a_machine(tmp_path):
     (d / "board.toml").write_text(
         'budget = 12\nseeds = [0]\nagents = ["cmaes"]\nfixed = ["paper", "midrange"]\nmachine = "lab.toml"\nbootstrap_reps = 50\n'
     )
-    assert eval_main(["--profile", str(d / "board.toml"), "--out", str(tmp_path / "board"), "--no-figures"]) == 0
+    assert eval_main(["--profile", str(d / "board.toml"), "--out", str(tmp_path / "board"), "--no-figures", "--no-certificate"]) == 0
     md = (tmp_path / "board" / "leaderboard.md").read_text()
     assert "machine `lab-hexapod`" in md
     board = json.loads((tmp_path / "board" / "leaderboard.json").read_text())

@@ -1,0 +1,260 @@
+"""A workspace certificate of tuned gains: margins and requirement checks over poses x payloads.
+
+At every pose and payload of the grid (a machine's ``[requirements]`` ``poses`` and ``payloads``,
+or by default the workspace grid of :func:`default_poses` and 0, half and all of
+``max_payload``) the gains are checked on the machine's own task (its actuator, sensor and
+controller, as the environment runs them):
+
+* the linear loop (``stewart_env.linear``) at the rest pose the PD holds there: each leg's gain
+  and phase margin (broken at its actuator, the others closed), the multi-loop disk margin, the
+  closed-loop poles' stability;
+* the nonlinear simulator: every leg stepped by the machine's nominal step from that pose
+  (overshoot, the 2 % settling time, steady-state error, peak force against the limit), and
+  the circle of eq. 17 around that pose (the platform centre's largest tracking error).
+
+:func:`certify` returns every point's numbers and, per requirement, the worst value, where it
+occurs (pose, payload, leg) and PASS or FAIL; where a requirement fails it says by how much.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+
+__all__ = ["default_poses", "default_payloads", "certify", "leg_step_metrics"]
+
+
+def default_poses(machine) -> list[list[float]]:
+    """Home and eight poses around it inside the stroke: +-x, +-y, +-z by 20 % of the stroke span,
+    and a roll and a pitch of the angle that moves the platform joints by as much."""
+    m = machine.model
+    S = m.stroke[1] - m.stroke[0]
+    rp = float(np.linalg.norm(m.platform_joints[:, :2], axis=1).max())
+    d, a = 0.2 * S, 0.2 * S / rp
+    h = m.home
+    offs = [np.zeros(6)] + [s * np.eye(6)[k] * (d if k < 3 else a) for k in (0, 1, 2) for s in (1, -1)] + [a * np.eye(6)[3], a * np.eye(6)[4]]
+    poses = []
+    for o in offs:
+        q = h + o
+        for shrink in (1.0, 0.5, 0.25):  # pull a pose in until it is inside the stroke
+            qq = h + o * shrink
+            if bool(m.in_stroke(qq)) and float(np.linalg.cond(m.leg_jacobian(qq))) < 1e3:
+                poses.append(qq.tolist())
+                break
+        del q
+    return poses
+
+
+def default_payloads(machine) -> list[float]:
+    return [0.0, 0.5 * machine.task.max_payload, machine.task.max_payload]
+
+
+def leg_step_metrics(traj, A: float, band: float) -> list[dict]:
+    """Per leg of a leg-step response: overshoot (fraction of the leg's step), settling time
+    (the last exit from +-band*A around the final value, linearly interpolated between samples
+    as the simulator's cost does), steady-state error (m) and peak force (N)."""
+    out = []
+    t = traj.t
+    for i in range(6):
+        L, Lr = traj.L[:, i], traj.L_ref[:, i]
+        d = Lr[-1] - L[0]
+        y = (L - L[0]) / d if abs(d) > 0 else np.zeros_like(L)
+        dev = np.abs(L - L[-1]) - band * A
+        outside = np.flatnonzero(dev > 0)
+        if not outside.size:
+            ts = 0.0
+        elif outside[-1] + 1 >= t.size:
+            ts = float(t[-1])
+        else:  # interpolate the crossing of the band between the last sample outside and the next
+            k = outside[-1]
+            ts = float(t[k] + (t[k + 1] - t[k]) * dev[k] / (dev[k] - dev[k + 1]))
+        out.append({"leg": i + 1, "step": float(d), "overshoot": float(max(0.0, y.max() - 1.0)), "settling_time": ts,
+                    "steady_state_error": float(abs(Lr[-1] - L[-1])), "peak_force": float(np.abs(traj.F[:, i]).max())})  # fmt: skip
+    return out
+
+
+def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | None = None, poses=None, payloads=None, disk: bool = True) -> dict:
+    """The certificate of gains ``kp``, ``kd`` on ``machine`` (a Machine) under the task of
+    ``env_kwargs`` (the environment's arguments: ``preset``, ``control_period``, ...)."""
+    from stewart_env import missions, simulate
+    from stewart_env.envs.task import TaskConfig
+    from stewart_env.linear import closed_loop, disk_margin, loop_margins
+    from stewart_env.requirements import REQUIREMENT_LIMITS, Requirements
+    from stewart_env.simulator import SETTLING_BAND, hold_equilibrium
+
+    req = requirements or machine.requirements or Requirements()
+    task = TaskConfig.build(**{**(env_kwargs or {}), "machine": machine})
+    kp, kd = np.broadcast_to(np.asarray(kp, float), (6,)), np.broadcast_to(np.asarray(kd, float), (6,))
+    poses = [list(p) for p in (poses or req.poses or default_poses(machine))]
+    payloads = list(payloads or req.payloads or default_payloads(machine))
+    A = float(task.step_amplitude)
+    act, sen, T = task.actuator, task.sensor, task.control_period
+    dt = task.dt
+    limit = act.force_limit
+    points = []
+    for ip, q in enumerate(poses):
+        for p in payloads:
+            model = machine.model.replace(payload=float(p))
+            pt: dict[str, Any] = {"pose": q, "pose_index": ip, "payload": float(p)}
+            try:
+                q_eq = hold_equilibrium(model, kp, q, gravity_compensation=task.gravity_compensation)
+                cl = closed_loop(model, kp, kd, q_eq, actuator=act, sensor=sen, control_period=T)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    mg = loop_margins(cl)
+                pt["stable"] = cl.stable()
+                pt["legs"] = mg
+                pt["gain_margin_min_db"] = min(m["gain_margin_db"] for m in mg)
+                pt["phase_margin_min_deg"] = min(m["phase_margin_deg"] for m in mg)
+                pt["worst_leg"] = int(np.argmin([m["gain_margin"] for m in mg])) + 1
+                if disk:
+                    try:
+                        pt["disk_margin"] = disk_margin(cl)["disk_margin"]
+                    except Exception as e:  # noqa: BLE001 - slycot missing, or a failed solve: said in the report
+                        pt["disk_margin"] = None
+                        pt["disk_margin_error"] = f"{type(e).__name__}: {e}"
+            except ValueError as e:
+                pt["stable"], pt["linear_error"] = False, str(e)
+            kw = dict(t_end=task.t_end if task.is_step else 1.0 * task.time_scale, dt=dt, control_period=T, actuator=act, sensor=sen,
+                      gravity_compensation=task.gravity_compensation)  # fmt: skip
+            try:
+                mis = missions.leg_step(model, A, start=q)
+                tr = simulate(model, kp, kd, mis, **kw, record=True)
+                legs = leg_step_metrics(tr, A, SETTLING_BAND)
+                pt["failure"] = tr.failure
+                pt["step_legs"] = legs
+                for k in ("overshoot", "settling_time", "steady_state_error", "peak_force"):
+                    pt[k] = max(m[k] for m in legs)
+                pt["peak_force_fraction"] = None if limit is None else pt["peak_force"] / limit
+            except ValueError as e:
+                pt["failure"] = f"step not possible from this pose: {e}"
+            try:
+                circ = missions.circle(period=task.circle_period, radius=task.circle_radius, center=q)
+                tc = simulate(model, kp, kd, circ, **{**kw, "t_end": task.circle_period}, start="hold", record=False)
+                pt["tracking_error"] = float(tc.metrics["task_error_max"])
+                pt["circle_failure"] = tc.failure
+            except ValueError as e:
+                pt["tracking_error"], pt["circle_failure"] = float("nan"), str(e)
+            points.append(pt)
+    measured = {  # requirement -> (the point's value, which leg) of each point
+        "overshoot_max": lambda pt: (pt.get("overshoot"), _argmax(pt, "overshoot")),
+        "settling_time_max": lambda pt: (pt.get("settling_time"), _argmax(pt, "settling_time")),
+        "steady_state_error_max": lambda pt: (pt.get("steady_state_error"), _argmax(pt, "steady_state_error")),
+        "tracking_error_max": lambda pt: (pt.get("tracking_error"), None),
+        "peak_force_fraction_max": lambda pt: (pt.get("peak_force_fraction"), _argmax(pt, "peak_force")),
+        "gain_margin_min_db": lambda pt: (pt.get("gain_margin_min_db"), pt.get("worst_leg")),
+        "phase_margin_min_deg": lambda pt: (pt.get("phase_margin_min_deg"), _argmin_pm(pt)),
+        "disk_margin_min": lambda pt: (pt.get("disk_margin"), None),
+    }
+    checks = []
+    for key, (kind, what, unit) in REQUIREMENT_LIMITS.items():
+        vals = [(measured[key](pt), pt) for pt in points]
+        vals = [((v, leg), pt) for (v, leg), pt in vals if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        limit_v = req.limits.get(key)
+        if not vals:
+            checks.append({"key": key, "what": what, "unit": unit, "limit": limit_v, "worst": None, "pass": None if limit_v is None else False,
+                           "note": "not measured (no linear model or no limit)"})  # fmt: skip
+            continue
+        pick = max if kind == "max" else min
+        (v, leg), pt = pick(vals, key=lambda x: x[0][0])
+        failed_any = any(pp.get("failure") for pp in points) and key in ("overshoot_max", "settling_time_max", "steady_state_error_max", "peak_force_fraction_max")
+        ok = None if limit_v is None else bool((v <= limit_v) if kind == "max" else (v >= limit_v)) and not failed_any
+        if key in ("gain_margin_min_db", "phase_margin_min_deg", "disk_margin_min") and limit_v is not None and not all(pp.get("stable") for pp in points):
+            ok = False
+        checks.append({"key": key, "what": what, "unit": unit, "limit": limit_v, "worst": float(v), "leg": leg, "pose": pt["pose"],
+                       "pose_index": pt["pose_index"], "payload": pt["payload"], "pass": ok,
+                       "by": None if ok in (None, True) else float(v - limit_v)})  # fmt: skip
+    worst = min((pt for pt in points if pt.get("legs")), key=lambda pt: pt["gain_margin_min_db"], default=None)
+    return {"gains": {"kp": kp.tolist(), "kd": kd.tolist()}, "poses": poses, "payloads": payloads, "points": points, "checks": checks, "requirements": req.to_dict(),
+            "passed": all(c["pass"] is not False for c in checks),
+            "worst_loop": None if worst is None else {"pose": worst["pose"], "pose_index": worst["pose_index"], "payload": worst["payload"], "leg": worst["worst_leg"]},
+            "task": {"actuator": act.to_dict(), "sensor": sen.to_dict(), "control_period": T, "step": A, "sources": dict(task.sources)}}  # fmt: skip
+
+
+def _argmax(pt: dict, k: str) -> int | None:
+    legs = pt.get("step_legs")
+    return None if not legs else int(np.argmax([m[k] for m in legs])) + 1
+
+
+def _argmin_pm(pt: dict) -> int | None:
+    legs = pt.get("legs")
+    return None if not legs else int(np.argmin([m["phase_margin_deg"] for m in legs])) + 1
+
+
+class RequirementPenalty:
+    """Tuning subject to requirements, by penalty: ``cost + weight * sum of relative violations``.
+
+    For each gain set the nominal step's own metrics (from the episode's info: overshoot,
+    settling time, steady-state error, peak force against the limit) and the linear loop at home
+    with no payload (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on
+    a 300-point grid) are compared with the limits; a requirement missed by a fraction ``v`` of
+    its limit (``(value - limit) / limit`` for a maximum, ``(limit - value) / limit`` for a
+    minimum) adds ``weight * v`` to the cost (``weight`` = 10: a 10 % miss costs as much as the
+    whole response of mid-range gains). An unstable linear loop adds ``weight`` per margin
+    requirement. The home point is the tuning's proxy for the workspace, which the certificate
+    then checks everywhere. The disk margin, the tracking error and the other poses and payloads
+    are not penalised (too slow per episode); the certificate reports them."""
+
+    def __init__(self, machine_spec: str, env_kwargs: dict, requirements, weight: float = 10.0):
+        from stewart_env.envs.task import TaskConfig
+
+        self.machine_spec = machine_spec
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k != "machine"}
+        self.limits = dict(requirements.limits)
+        self.weight = float(weight)
+        self.spec = {"limits": self.limits, "weight": self.weight, "where": "nominal step; linear loop at home, no payload"}
+        self._task = TaskConfig.build(machine=machine_spec, **self.env_kwargs)
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d.pop("_task", None)
+        return d
+
+    def __setstate__(self, d):
+        from stewart_env.envs.task import TaskConfig
+
+        self.__dict__.update(d)
+        self._task = TaskConfig.build(machine=self.machine_spec, **self.env_kwargs)
+
+    def __call__(self, actions: np.ndarray, infos: list[dict]) -> np.ndarray:
+        import warnings
+
+        from stewart_env.linear import closed_loop, frequency_grid, loop_margins
+        from stewart_env.simulator import hold_equilibrium
+
+        lim, t = self.limits, self._task
+        out = np.zeros(len(infos))
+        model = t.machine_spec.model
+        flim = t.actuator.force_limit
+        for n, info in enumerate(infos):
+            v = 0.0
+            if info.get("failure"):
+                out[n] = 0.0  # a failed episode's cost is already the failure penalty
+                continue
+            for key, measured in (("overshoot_max", info.get("overshoot")), ("settling_time_max", info.get("settling_time")),
+                                  ("steady_state_error_max", info.get("steady_state_error")),
+                                  ("peak_force_fraction_max", None if flim is None else info.get("peak_force", 0.0) / flim)):  # fmt: skip
+                if key in lim and measured is not None and np.isfinite(measured):
+                    v += max(0.0, (measured - lim[key]) / lim[key])
+            if "gain_margin_min_db" in lim or "phase_margin_min_deg" in lim:
+                kp, kd = np.asarray(info["kp"], float), np.asarray(info["kd"], float)
+                try:
+                    cl = closed_loop(model, kp, kd, hold_equilibrium(model, kp), actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
+                    if not cl.stable():
+                        raise ValueError("unstable")
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        mg = loop_margins(cl, frequency_grid(cl, 300))
+                    if "gain_margin_min_db" in lim:
+                        g = min(m["gain_margin_db"] for m in mg)
+                        v += max(0.0, (lim["gain_margin_min_db"] - g) / lim["gain_margin_min_db"])
+                    if "phase_margin_min_deg" in lim:
+                        p = min(m["phase_margin_deg"] for m in mg)
+                        v += max(0.0, (lim["phase_margin_min_deg"] - p) / lim["phase_margin_min_deg"])
+                except ValueError:
+                    v += sum(1.0 for k in ("gain_margin_min_db", "phase_margin_min_deg") if k in lim)
+            out[n] = self.weight * v
+        return out
