@@ -188,7 +188,9 @@ class RequirementPenalty:
     """Tuning subject to requirements, by penalty: ``cost + weight * sum of relative violations``.
 
     For each gain set the nominal step's own metrics (from the episode's info: overshoot,
-    settling time, steady-state error, peak force against the limit) and the linear loop at home
+    settling time, steady-state error, peak force against the limit, or the step's first
+    command ``Kp A + F_static`` where it is larger: the applied force saturates at the limit,
+    which would leave the search no slope above it) and the linear loop at home
     with no payload (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on
     a 300-point grid) are compared with the limits; a requirement missed by a fraction ``v`` of
     its limit (``(value - limit) / limit`` for a maximum, ``(limit - value) / limit`` for a
@@ -199,25 +201,28 @@ class RequirementPenalty:
     are not penalised (too slow per episode); the certificate reports them."""
 
     def __init__(self, machine_spec: str, env_kwargs: dict, requirements, weight: float = 10.0):
-        from stewart_env.envs.task import TaskConfig
 
         self.machine_spec = machine_spec
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k != "machine"}
         self.limits = dict(requirements.limits)
         self.weight = float(weight)
         self.spec = {"limits": self.limits, "weight": self.weight, "where": "nominal step; linear loop at home, no payload"}
-        self._task = TaskConfig.build(machine=machine_spec, **self.env_kwargs)
+        self._setup()
 
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d.pop("_task", None)
-        return d
-
-    def __setstate__(self, d):
+    def _setup(self) -> None:
         from stewart_env.envs.task import TaskConfig
 
+        self._task = t = TaskConfig.build(machine=self.machine_spec, **self.env_kwargs)
+        m = t.machine_spec.model
+        self._step = abs(t.make_mission(m).step_size(m)[1]) if t.is_step else np.zeros(6)
+        self._F0 = np.abs(m.static_forces())
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, d):
         self.__dict__.update(d)
-        self._task = TaskConfig.build(machine=self.machine_spec, **self.env_kwargs)
+        self._setup()
 
     def __call__(self, actions: np.ndarray, infos: list[dict]) -> np.ndarray:
         import warnings
@@ -234,9 +239,14 @@ class RequirementPenalty:
             if info.get("failure"):
                 out[n] = 0.0  # a failed episode's cost is already the failure penalty
                 continue
+            # the peak force: the applied one saturates at the limit and gives the search no slope
+            # above it, so the step's first command is taken where it is larger (Kp A + F_static)
+            peak = info.get("peak_force", 0.0)
+            if flim is not None and "kp" in info:
+                peak = max(peak, float(np.max(np.asarray(info["kp"], float) * self._step + self._F0)))
             for key, measured in (("overshoot_max", info.get("overshoot")), ("settling_time_max", info.get("settling_time")),
                                   ("steady_state_error_max", info.get("steady_state_error")),
-                                  ("peak_force_fraction_max", None if flim is None else info.get("peak_force", 0.0) / flim)):  # fmt: skip
+                                  ("peak_force_fraction_max", None if flim is None else peak / flim)):  # fmt: skip
                 if key in lim and measured is not None and np.isfinite(measured):
                     v += max(0.0, (measured - lim[key]) / lim[key])
             if "gain_margin_min_db" in lim or "phase_margin_min_deg" in lim:
