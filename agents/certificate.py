@@ -189,24 +189,27 @@ class RequirementPenalty:
 
     For each gain set the nominal step's own metrics (from the episode's info: overshoot,
     settling time, steady-state error, peak force against the limit, or the step's first
-    command ``Kp A + F_static`` where it is larger: the applied force saturates at the limit,
-    which would leave the search no slope above it) and the linear loop at home
-    with no payload (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on
-    a 300-point grid) are compared with the limits; a requirement missed by a fraction ``v`` of
-    its limit (``(value - limit) / limit`` for a maximum, ``(limit - value) / limit`` for a
+    command ``Kp A + F_static`` at the heaviest payload of the requirements (default
+    ``max_payload``) where it is larger: the applied force saturates at the limit, which would
+    leave the search no slope above it) and the linear loop at home, without payload and with the
+    heaviest (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on a
+    300-point grid) are compared with the limits; a requirement missed by a fraction ``v`` of its
+    limit (``(value - limit) / limit`` for a maximum, ``(limit - value) / limit`` for a
     minimum) adds ``weight * v`` to the cost (``weight`` = 10: a 10 % miss costs as much as the
     whole response of mid-range gains). An unstable linear loop adds ``weight`` per margin
-    requirement. The home point is the tuning's proxy for the workspace, which the certificate
-    then checks everywhere. The disk margin, the tracking error and the other poses and payloads
-    are not penalised (too slow per episode); the certificate reports them."""
+    requirement. Home is the tuning's proxy for the workspace, which the certificate then checks
+    everywhere. The disk margin, the tracking error, the other poses and the overshoot with a
+    payload are not penalised (too slow per episode); the certificate reports them."""
 
     def __init__(self, machine_spec: str, env_kwargs: dict, requirements, weight: float = 10.0):
 
         self.machine_spec = machine_spec
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k != "machine"}
         self.limits = dict(requirements.limits)
+        self.payloads = list(requirements.payloads) if requirements.payloads else None
         self.weight = float(weight)
-        self.spec = {"limits": self.limits, "weight": self.weight, "where": "nominal step; linear loop at home, no payload"}
+        self.spec = {"limits": self.limits, "weight": self.weight, "payloads": self.payloads,
+                     "where": "nominal step; peak command and linear loop at home, without payload and with the heaviest"}
         self._setup()
 
     def _setup(self) -> None:
@@ -215,7 +218,10 @@ class RequirementPenalty:
         self._task = t = TaskConfig.build(machine=self.machine_spec, **self.env_kwargs)
         m = t.machine_spec.model
         self._step = abs(t.make_mission(m).step_size(m)[1]) if t.is_step else np.zeros(6)
-        self._F0 = np.abs(m.static_forces())
+        top = max(self.payloads) if self.payloads else t.machine_spec.task.max_payload
+        heavy = m.replace(payload=float(top))
+        self._F_top = np.abs(heavy.static_forces())
+        self._models = [m] if top == m.payload else [m, heavy]
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
@@ -232,7 +238,6 @@ class RequirementPenalty:
 
         lim, t = self.limits, self._task
         out = np.zeros(len(infos))
-        model = t.machine_spec.model
         flim = t.actuator.force_limit
         for n, info in enumerate(infos):
             v = 0.0
@@ -242,8 +247,8 @@ class RequirementPenalty:
             # the peak force: the applied one saturates at the limit and gives the search no slope
             # above it, so the step's first command is taken where it is larger (Kp A + F_static)
             peak = info.get("peak_force", 0.0)
-            if flim is not None and "kp" in info:
-                peak = max(peak, float(np.max(np.asarray(info["kp"], float) * self._step + self._F0)))
+            if flim is not None and "kp" in info:  # at the heaviest payload the requirements name
+                peak = max(peak, float(np.max(np.asarray(info["kp"], float) * self._step + self._F_top)))
             for key, measured in (("overshoot_max", info.get("overshoot")), ("settling_time_max", info.get("settling_time")),
                                   ("steady_state_error_max", info.get("steady_state_error")),
                                   ("peak_force_fraction_max", None if flim is None else peak / flim)):  # fmt: skip
@@ -251,18 +256,20 @@ class RequirementPenalty:
                     v += max(0.0, (measured - lim[key]) / lim[key])
             if "gain_margin_min_db" in lim or "phase_margin_min_deg" in lim:
                 kp, kd = np.asarray(info["kp"], float), np.asarray(info["kd"], float)
+                g = p = np.inf
                 try:
-                    cl = closed_loop(model, kp, kd, hold_equilibrium(model, kp), actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
-                    if not cl.stable():
-                        raise ValueError("unstable")
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
-                        mg = loop_margins(cl, frequency_grid(cl, 300))
+                    for mp in self._models:  # home, without payload and with the heaviest
+                        cl = closed_loop(mp, kp, kd, hold_equilibrium(mp, kp), actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
+                        if not cl.stable():
+                            raise ValueError("unstable")
+                        with warnings.catch_warnings():
+                            warnings.simplefilter("ignore")
+                            mg = loop_margins(cl, frequency_grid(cl, 300))
+                        g = min(g, min(m["gain_margin_db"] for m in mg))
+                        p = min(p, min(m["phase_margin_deg"] for m in mg))
                     if "gain_margin_min_db" in lim:
-                        g = min(m["gain_margin_db"] for m in mg)
                         v += max(0.0, (lim["gain_margin_min_db"] - g) / lim["gain_margin_min_db"])
                     if "phase_margin_min_deg" in lim:
-                        p = min(m["phase_margin_deg"] for m in mg)
                         v += max(0.0, (lim["phase_margin_min_deg"] - p) / lim["phase_margin_min_deg"])
                 except ValueError:
                     v += sum(1.0 for k in ("gain_margin_min_db", "phase_margin_min_deg") if k in lim)

@@ -34,7 +34,7 @@ def _venv(env_id: str, env_kwargs: tuple, n: int):
     key = (env_id, env_kwargs, n)
     if key not in _VENVS:
         _VENVS[key] = gym.make_vec(
-            env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **dict(env_kwargs)
+            env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **_thaw(env_kwargs)
         )
     return _VENVS[key]
 
@@ -59,15 +59,34 @@ def _py(v):
     return v
 
 
+_DICT = "__dict__"
+
+
 def _freeze(d: dict | None) -> tuple:
+    """``d`` as a hashable tuple (a cache key that also travels to Ray workers); nested dicts are
+    tagged so that :func:`_thaw` gives them back as dicts (lists come back as tuples)."""
+
     def f(v):
         if isinstance(v, (list, tuple, np.ndarray)):
             return tuple(f(x) for x in v)
         if isinstance(v, dict):
-            return tuple(sorted((k, f(x)) for k, x in v.items()))
+            return (_DICT, *sorted((k, f(x)) for k, x in v.items()))
         return v
 
     return tuple(sorted((k, f(v)) for k, v in (d or {}).items()))
+
+
+def _thaw(frozen: tuple) -> dict:
+    """The keyword arguments of a :func:`_freeze` key."""
+
+    def f(v):
+        if isinstance(v, tuple):
+            if v[:1] == (_DICT,):
+                return {k: f(x) for k, x in v[1:]}
+            return tuple(f(x) for x in v)
+        return v
+
+    return {k: f(v) for k, v in frozen}
 
 
 def require_ray() -> None:

@@ -749,6 +749,8 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
                         if SUITE_AGGREGATE.get(profile.suite, "missions") == "groups"
                         else "IQM of the normalised held-out scores (all missions but the training task) over runs x missions"),
             "group_weights": weights,
+            # single: the paper's one training task; multi: a training distribution drawn per episode
+            "protocol": "multi" if (profile.train_env or {}).get("distribution") else "single",
             "sources": TaskConfig.build(**profile.train_env).sources,
             "ci": "95 % stratified percentile bootstrap over runs",
         },

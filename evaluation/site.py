@@ -56,7 +56,7 @@ def find_boards(results: str) -> list[dict]:
         prof = board.get("profile") or {}
         train = prof.get("train_env") or {}
         track = "realistic" if prof.get("suite") == "realistic" or train.get("preset") == "realistic" else "paper"
-        protocol = prof.get("protocol") or "single"
+        protocol = (board.get("protocol") or {}).get("protocol") or ("multi" if train.get("distribution") else "single")
         slug = "-".join(rel.parts) or prof.get("name") or "board"
         machine = (board.get("machine") or {}).get("name", "table1")
         title = f"{track} track" + (f", {protocol} protocol" if protocol != "single" else "") + f": profile {prof.get('name', slug)}"

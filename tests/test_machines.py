@@ -375,7 +375,7 @@ def test_agents_cli_and_a_profile_take_a_machine(tmp_path):
     (d / "board.toml").write_text(
         'budget = 12\nseeds = [0]\nagents = ["cmaes"]\nfixed = ["paper", "midrange"]\nmachine = "lab.toml"\nbootstrap_reps = 50\n'
     )
-    assert eval_main(["--profile", str(d / "board.toml"), "--out", str(tmp_path / "board"), "--no-figures", "--no-certificate"]) == 0
+    assert eval_main(["--profile", str(d / "board.toml"), "--out", str(tmp_path / "board"), "--no-figures"]) == 0
     md = (tmp_path / "board" / "leaderboard.md").read_text()
     assert "machine `lab-hexapod`" in md
     board = json.loads((tmp_path / "board" / "leaderboard.json").read_text())

@@ -39,7 +39,7 @@ class StewartTaskEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
     def _setup_task(self, render_mode: str | None, task: dict) -> None:
-        self.task = TaskConfig.build(**task)
+        self.task = self._base_task = TaskConfig.build(**task)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -55,9 +55,12 @@ class StewartTaskEnv(gym.Env):
         self.mission = episode.mission
 
     def _reset_task(self, seed: int | None) -> None:
-        """Seed, draw the payload (with ``payload_range``), the randomised machine and actuator
-        (with ``randomise``) and the sensor noise seed, and take that episode's task."""
+        """Seed, draw the task (with a training ``distribution``), the payload (with
+        ``payload_range``), the randomised machine and actuator (with ``randomise``) and the
+        sensor noise seed, and take that episode's task."""
         gym.Env.reset(self, seed=seed)
+        if self._base_task.distribution is not None:  # the multi protocol: this episode's mission
+            self.task = self._base_task.draw(self.np_random)
         episode, self._noise_seed = self.task.sample_episode(self.np_random)
         self._set_episode(episode)
         self._needs_reset = False

@@ -91,7 +91,9 @@ class StewartPDEnv(StewartTaskEnv):
     high)}`` drawn per episode: ``platform_mass_scale``, ``platform_inertia_scale``,
     ``leg_mass_scale``, ``force_limit``, ``time_constant``; the draws are in ``info``; the
     ranges are checked here, so no reset draws a value the simulator refuses: a
-    ``time_constant`` range needs low >= dt, or (0, 0)),
+    ``time_constant`` range needs low >= dt, or (0, 0)), ``distribution`` (``"train"``: each
+    episode draws its mission, gravity compensation and payload range: the ``multi`` protocol of
+    docs/harness.md),
     ``observe_randomisation`` (append the draws, mapped to [-1, 1], to the observation: 15
     features), ``render_mode`` (``"rgb_array"`` or ``"human"``).
 

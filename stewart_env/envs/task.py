@@ -8,6 +8,7 @@ episode needs (machine with its payload, mission, error scale, task features) on
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -63,6 +64,51 @@ def _check_randomise(value: Any) -> dict[str, tuple[float, float]] | None:
     return out
 
 
+#: the arguments a training distribution draws per episode (they may not be given with one)
+DRAWN_KEYS = ("mission", "step_amplitude", "step_direction", "step_target", "gravity_compensation", "payload")
+
+
+def _train_draw(cfg: "TaskConfig", rng: np.random.Generator) -> dict[str, Any]:
+    """One episode of the ``"train"`` distribution of the ``multi`` protocol, in the machine's own
+    sizes (``A`` its nominal step, ``r`` its platform-joint radius, ``P`` its ``max_payload``):
+
+    * with probability 0.4 a step of every leg, 0.3 a step of a random subset of 1-5 legs, each of
+      ``A`` x U(0.3, 1), downwards with probability 0.3; 0.3 a pose step from home: heave
+      U(-0.5, 0.5) ``A``, roll, pitch and yaw each U(-0.5, 0.5) ``A / r`` rad;
+    * gravity compensation with probability 0.25;
+    * a payload range [0, U(0, 0.4) ``P``] (drawn again by the episode).
+
+    The held-out suite's missions are fixed points of these ranges (0.05 and 0.10 m steps, three
+    legs, 0.05 rad tilts) or lie outside them (the circles, 200 kg); its randomised machines are
+    drawn with its own reset seeds, 0 to 19, which no training episode uses."""
+    mt = cfg.machine_spec.task
+    model = cfg.machine_spec.model
+    A = mt.step_amplitude
+    rp = float(np.linalg.norm(model.platform_joints[:, :2], axis=1).max())
+    u = rng.random()
+    out: dict[str, Any] = {}
+    if u < 0.7:
+        amp = A * float(rng.uniform(0.3, 1.0)) * (-1.0 if rng.random() < 0.3 else 1.0)
+        out.update(mission="step", step_amplitude=amp)
+        if u >= 0.4:
+            k = int(rng.integers(1, 6))
+            d = np.zeros(6)
+            d[rng.choice(6, size=k, replace=False)] = 1.0
+            out["step_direction"] = d.tolist()
+    else:
+        off = np.r_[0.0, 0.0, rng.uniform(-0.5, 0.5) * A, rng.uniform(-0.5, 0.5, 3) * A / rp]
+        out.update(mission="pose_step", step_target=(model.home + off).tolist())
+    out["gravity_compensation"] = bool(rng.random() < 0.25)
+    top = float(rng.uniform(0.0, 0.4)) * mt.max_payload
+    if top > 0:
+        out["payload_range"] = (0.0, top)
+    return out
+
+
+#: training distributions of the ``multi`` protocol: name -> the draw of one episode's task
+TRAIN_DISTRIBUTIONS = {"train": _train_draw}
+
+
 #: How a tracking mission starts: ``"hold"`` at rest at the PD's hold equilibrium of the gains
 #: (what a machine does before a mission), ``"rest"`` at the start pose with no holding force.
 CIRCLE_STARTS = ("hold", "rest")
@@ -108,6 +154,7 @@ class TaskConfig:
     randomise: Any = None
     observe_randomisation: bool = False
     machine: Any = None
+    distribution: str | None = None
 
     @classmethod
     def build(cls, **kw: Any) -> "TaskConfig":
@@ -115,6 +162,14 @@ class TaskConfig:
         unknown = sorted(set(kw) - set(names))
         if unknown:
             raise TypeError(f"unknown task argument(s) {unknown}; valid: {names}")
+        args = dict(kw)  # as given: a distribution's draws are built from them
+        dist = kw.get("distribution")
+        if dist is not None:
+            if dist not in TRAIN_DISTRIBUTIONS:
+                raise ValueError(f"distribution must be one of {sorted(TRAIN_DISTRIBUTIONS)}, got {dist!r}")
+            fixed = sorted(k for k in DRAWN_KEYS if kw.get(k) not in (None, False, "step"))
+            if fixed:
+                raise ValueError(f"distribution {dist!r} draws {list(DRAWN_KEYS)} per episode; do not also give {fixed}")
         machine = _resolve_machine(kw.get("machine"), kw.get("geometry"))
         src = f"machine file {machine.path}" if machine.path else f"machine {machine.name!r}"
         # the actuator, sensor and controller: an argument, else the machine file's own table,
@@ -155,6 +210,7 @@ class TaskConfig:
         object.__setattr__(cfg, "_machine", machine)
         ts = machine.task.time_scale
         object.__setattr__(cfg, "sources", sources)
+        object.__setattr__(cfg, "_args", args)
         # where each value the caller did not give comes from, for the error messages
         derived = {k: f"from {src}'s [task] {k}" for k in ("step_amplitude", "circle_radius") if getattr(cfg, k) is None}
         if cfg.circle_period is None:
@@ -363,6 +419,26 @@ class TaskConfig:
             ep = Episode(payload, model, self._mission, self._scale, task_features(self, payload, domain), act, domain)
             self._episodes[key] = ep
         return ep
+
+    def draw(self, rng: np.random.Generator) -> "TaskConfig":
+        """The task of one episode of a training ``distribution`` (this config without one): its
+        mission, gravity compensation and payload range drawn from ``rng`` by
+        :data:`TRAIN_DISTRIBUTIONS` (the machine variation is this config's ``randomise``, drawn
+        by the episode as usual)."""
+        if self.distribution is None:
+            return self
+        drawn = TRAIN_DISTRIBUTIONS[self.distribution](self, rng)
+        args = {k: v for k, v in self._args.items() if k != "distribution"}
+        if args.get("payload_range") is not None:  # the caller's own payload range wins
+            drawn.pop("payload_range", None)
+        args.update(drawn)
+        key = json.dumps(drawn, sort_keys=True)
+        cache = self.__dict__.setdefault("_draws", {})
+        if key not in cache:
+            if len(cache) > 256:
+                cache.clear()
+            cache[key] = TaskConfig.build(**args)
+        return cache[key]
 
     def sample_episode(self, rng: np.random.Generator) -> tuple[Episode, int]:
         """An episode drawn from ``rng``: the payload, then the randomised values in the order of
