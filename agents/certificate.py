@@ -160,13 +160,20 @@ def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | 
             continue
         pick = max if kind == "max" else min
         (v, leg), pt = pick(vals, key=lambda x: x[0][0])
-        failed_any = any(pp.get("failure") for pp in points) and key in ("overshoot_max", "settling_time_max", "steady_state_error_max", "peak_force_fraction_max")
-        ok = None if limit_v is None else bool((v <= limit_v) if kind == "max" else (v >= limit_v)) and not failed_any
-        if key in ("gain_margin_min_db", "phase_margin_min_deg", "disk_margin_min") and limit_v is not None and not all(pp.get("stable") for pp in points):
-            ok = False
+        met = None if limit_v is None else bool((v <= limit_v) if kind == "max" else (v >= limit_v))
+        note = None
+        failed = [pp for pp in points if pp.get("failure")] if key in ("overshoot_max", "settling_time_max", "steady_state_error_max", "peak_force_fraction_max") else []
+        if key in ("gain_margin_min_db", "phase_margin_min_deg", "disk_margin_min"):
+            failed = [pp for pp in points if not pp.get("stable")]
+        if failed and limit_v is not None:  # a failed step (or an unstable loop) somewhere fails the requirement, whatever the rest
+            f0 = failed[0]
+            note = (f"the step failed at {len(failed)} of {len(points)} points (first: pose {f0['pose_index']}, {f0['payload']:g} kg: {f0['failure']})"
+                    if key not in ("gain_margin_min_db", "phase_margin_min_deg", "disk_margin_min")
+                    else f"the linear loop is unstable at {len(failed)} of {len(points)} points (first: pose {f0['pose_index']}, {f0['payload']:g} kg)")
+        ok = None if limit_v is None else (met and not failed)
         checks.append({"key": key, "what": what, "unit": unit, "limit": limit_v, "worst": float(v), "leg": leg, "pose": pt["pose"],
                        "pose_index": pt["pose_index"], "payload": pt["payload"], "pass": ok,
-                       "by": None if ok in (None, True) else float(v - limit_v)})  # fmt: skip
+                       "by": float(v - limit_v) if met is False else None, "note": note})  # fmt: skip
     worst = min((pt for pt in points if pt.get("legs")), key=lambda pt: pt["gain_margin_min_db"], default=None)
     return {"gains": {"kp": kp.tolist(), "kd": kd.tolist()}, "poses": poses, "payloads": payloads, "points": points, "checks": checks, "requirements": req.to_dict(),
             "passed": all(c["pass"] is not False for c in checks),
@@ -189,27 +196,26 @@ class RequirementPenalty:
 
     For each gain set the nominal step's own metrics (from the episode's info: overshoot,
     settling time, steady-state error, peak force against the limit, or the step's first
-    command ``Kp A + F_static`` at the heaviest payload of the requirements (default
-    ``max_payload``) where it is larger: the applied force saturates at the limit, which would
-    leave the search no slope above it) and the linear loop at home, without payload and with the
-    heaviest (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on a
-    300-point grid) are compared with the limits; a requirement missed by a fraction ``v`` of its
+    command ``Kp A + F_static`` where it is larger: the applied force saturates at the limit,
+    which would leave the search no slope above it) and the linear loop at home without payload
+    (each leg's gain and phase margin, :func:`stewart_env.linear.loop_margins` on a 300-point
+    grid) are compared with the limits; a requirement missed by a fraction ``v`` of its
     limit (``(value - limit) / limit`` for a maximum, ``(limit - value) / limit`` for a
     minimum) adds ``weight * v`` to the cost (``weight`` = 10: a 10 % miss costs as much as the
     whole response of mid-range gains). An unstable linear loop adds ``weight`` per margin
-    requirement. Home is the tuning's proxy for the workspace, which the certificate then checks
-    everywhere. The disk margin, the tracking error, the other poses and the overshoot with a
-    payload are not penalised (too slow per episode); the certificate reports them."""
+    requirement. Home without payload is the tuning's proxy for the workspace, which the
+    certificate then checks everywhere. The disk margin, the tracking error, the other poses and
+    the payloads are not penalised (too slow per episode; and penalising the heaviest payload's
+    peak command as well was measured to do worse on Table I: Kp fell to 1.5e4 N/m and the
+    overshoot at 500 kg rose to 45 %); the certificate reports them."""
 
     def __init__(self, machine_spec: str, env_kwargs: dict, requirements, weight: float = 10.0):
 
         self.machine_spec = machine_spec
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k != "machine"}
         self.limits = dict(requirements.limits)
-        self.payloads = list(requirements.payloads) if requirements.payloads else None
         self.weight = float(weight)
-        self.spec = {"limits": self.limits, "weight": self.weight, "payloads": self.payloads,
-                     "where": "nominal step; peak command and linear loop at home, without payload and with the heaviest"}
+        self.spec = {"limits": self.limits, "weight": self.weight, "where": "nominal step; peak command and linear loop at home, no payload"}
         self._setup()
 
     def _setup(self) -> None:
@@ -218,10 +224,8 @@ class RequirementPenalty:
         self._task = t = TaskConfig.build(machine=self.machine_spec, **self.env_kwargs)
         m = t.machine_spec.model
         self._step = abs(t.make_mission(m).step_size(m)[1]) if t.is_step else np.zeros(6)
-        top = max(self.payloads) if self.payloads else t.machine_spec.task.max_payload
-        heavy = m.replace(payload=float(top))
-        self._F_top = np.abs(heavy.static_forces())
-        self._models = [m] if top == m.payload else [m, heavy]
+        self._F0 = np.abs(m.static_forces())
+        self._models = [m]
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
@@ -247,8 +251,8 @@ class RequirementPenalty:
             # the peak force: the applied one saturates at the limit and gives the search no slope
             # above it, so the step's first command is taken where it is larger (Kp A + F_static)
             peak = info.get("peak_force", 0.0)
-            if flim is not None and "kp" in info:  # at the heaviest payload the requirements name
-                peak = max(peak, float(np.max(np.asarray(info["kp"], float) * self._step + self._F_top)))
+            if flim is not None and "kp" in info:
+                peak = max(peak, float(np.max(np.asarray(info["kp"], float) * self._step + self._F0)))
             for key, measured in (("overshoot_max", info.get("overshoot")), ("settling_time_max", info.get("settling_time")),
                                   ("steady_state_error_max", info.get("steady_state_error")),
                                   ("peak_force_fraction_max", None if flim is None else peak / flim)):  # fmt: skip
@@ -258,7 +262,7 @@ class RequirementPenalty:
                 kp, kd = np.asarray(info["kp"], float), np.asarray(info["kd"], float)
                 g = p = np.inf
                 try:
-                    for mp in self._models:  # home, without payload and with the heaviest
+                    for mp in self._models:  # home, without payload
                         cl = closed_loop(mp, kp, kd, hold_equilibrium(mp, kp), actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
                         if not cl.stable():
                             raise ValueError("unstable")

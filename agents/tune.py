@@ -398,7 +398,8 @@ def _certificate_sections(cert: dict, machine, fig_dir: str | None, S: float) ->
     L += ["| requirement | limit | worst measured | where (pose, payload, leg) | result |", "| --- | --- | --- | --- | --- |"]
     for c in cert["checks"]:
         where = "-" if c.get("pose") is None else f"pose {c['pose_index']}, {c['payload']:g} kg" + (f", leg {c['leg']}" if c.get("leg") else "")
-        res = "-" if c["pass"] is None else ("PASS" if c["pass"] else f"**FAIL** (by {_fmt_req(c['key'], abs(c['by']), S) if c.get('by') is not None else '?'})")
+        res = "-" if c["pass"] is None else ("PASS" if c["pass"] else
+                                             f"**FAIL** ({'by ' + _fmt_req(c['key'], abs(c['by']), S) if c.get('by') is not None else c.get('note') or 'not measured'})")
         L.append(f"| {c['what']} ({c['key']}) | {_fmt_req(c['key'], c['limit'], S)} | {_fmt_req(c['key'], c['worst'], S)} | {where} | {res} |")
     if req_set:
         failed = [c for c in req_set if c["pass"] is False]
@@ -535,8 +536,9 @@ def main(argv: list[str] | None = None) -> int:
     if g.get("requirements_passed") is False:
         bad = [c for c in g["requirements"] if c["pass"] is False]
         print("error: requirements not met over the workspace: " + "; ".join(
-            f"{c['key']} worst {c['worst']:.6g} against {c['limit']:g} (by {abs(c['by']):.3g}) at pose {c['pose_index']}, {c['payload']:g} kg"
-            for c in bad) + f"; see {os.path.join(a.out, 'report.md')}", file=sys.stderr)  # fmt: skip
+            f"{c['key']} worst {c['worst']:.6g} against {c['limit']:g} at pose {c['pose_index']}, {c['payload']:g} kg"
+            + (f" (by {abs(c['by']):.3g})" if c.get("by") is not None else f" ({c.get('note')})") for c in bad)
+            + f"; see {os.path.join(a.out, 'report.md')}", file=sys.stderr)  # fmt: skip
         return EXIT_REQUIREMENTS_FAILED
     return 0
 
