@@ -6,7 +6,9 @@ the feed-forward, zero without gravity compensation). An :class:`Actuator` appli
     time_constant * dF/dt = clip(u, -force_limit, force_limit) - F
 
 (``time_constant = 0``: ``F = clip(u, ...)``; ``force_limit = None``: no limit), starting from
-``F(0) = clip(F_ff at the start pose)`` (at a hold start, the force that holds it). A
+``F(0) = clip(F_ff(0))``, the feed-forward of the reference at t = 0 (the static forces of the
+start pose for a hold or a circle, of the target for a step; zero without gravity compensation;
+at a hold start, the force that holds it). A
 :class:`Sensor` adds white Gaussian noise to each measured leg length and rate and delays the
 measurement; both need a sampled controller (``control_period``), which computes ``u`` every
 period from the measurement and holds it in between. The defaults are the ideal actuator and

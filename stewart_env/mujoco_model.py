@@ -47,8 +47,18 @@ def mjcf(
     impedance: float = 0.9999,
     visual: bool = True,
     pd_gains: tuple | None = None,
+    actuator=None,
 ) -> str:
-    """MJCF text of ``model`` at its home pose (qpos = 0 of every leg joint is the home pose)."""
+    """MJCF text of ``model`` at its home pose (qpos = 0 of every leg joint is the home pose).
+
+    ``actuator`` (an :class:`~stewart_env.actuators.Actuator` or a dict of its fields) makes each
+    force actuator the realistic one: MuJoCo's first-order ``filter`` dynamics with the
+    actuator's time constant (``act_dot = (ctrl - act) / tau``, ``force = act``) and the force
+    limit as ``ctrlrange`` (the command is clipped before the lag, as in
+    ``stewart_env.actuators``) and as ``forcerange``; ``ctrl`` is then the commanded force."""
+    from .actuators import Actuator
+
+    act = Actuator.make(actuator)
     q0 = model.home
     B, P = model.base_joints, model.platform_joints
     R0 = rotation(q0[3], q0[4], q0[5])
@@ -102,7 +112,11 @@ def mjcf(
     parts.append("  </equality>")
     parts.append("  <actuator>")
     for i in range(6):
-        if pd_gains is None:  # force actuators: ctrl = F_i (N)
+        if pd_gains is None and not act.ideal:  # the realistic actuator: ctrl = the commanded force (N)
+            lim = "" if act.force_limit is None else f' ctrlrange="{-act.force_limit:.17g} {act.force_limit:.17g}" forcerange="{-act.force_limit:.17g} {act.force_limit:.17g}"'
+            dyn = f'dyntype="filter" dynprm="{act.time_constant:.17g}"' if act.time_constant > 0 else 'dyntype="none"'
+            parts.append(f'    <general name="F{i}" joint="slide{i}" {dyn} gaintype="fixed" gainprm="1" biastype="none"{lim}/>')
+        elif pd_gains is None:  # force actuators: ctrl = F_i (N)
             parts.append(f'    <motor name="F{i}" joint="slide{i}" gear="1"/>')
         else:  # the PD law of eq. 15 for a constant reference: ctrl = L_ref_i - L_home_i
             kp, kd = (float(np.broadcast_to(v, 6)[i]) for v in pd_gains)
@@ -130,11 +144,11 @@ class MujocoStewart:
     """A MuJoCo model of a :class:`StewartModel`, with state conversion in both directions."""
 
     def __init__(
-        self, model: StewartModel, *, timestep: float = 1e-3, integrator: str = "RK4", impedance: float = 0.9999
+        self, model: StewartModel, *, timestep: float = 1e-3, integrator: str = "RK4", impedance: float = 0.9999, actuator=None
     ):
         self.model = model
         self.impedance = impedance
-        self.xml = mjcf(model, timestep=timestep, integrator=integrator, impedance=impedance)
+        self.xml = mjcf(model, timestep=timestep, integrator=integrator, impedance=impedance, actuator=actuator)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mj)
         q0 = model.home
@@ -180,3 +194,34 @@ class MujocoStewart:
         alpha = R @ d.qacc[3:6]
         E = euler_rate_matrix(q[3], q[4], q[5])
         return np.concatenate([d.qacc[:3], np.linalg.solve(E, alpha - _euler_rate_bias(q, qd))])
+
+    def leg_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Leg lengths and rates from the slide joints (m, m/s)."""
+        d = self.data
+        return self._L0 + d.qpos[7:].reshape(6, 3)[:, 2], d.qvel[6:].reshape(6, 3)[:, 2].copy()
+
+    def sampled_pd(self, kp, kd, L_ref, t_end: float, *, delay_steps: int = 0, feedforward=None, F0=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The sampled PD of eq. 15 with one control period per MuJoCo step: every step the command
+        ``Kp (L_ref - L_m) - Kd dL_m + feedforward`` from the measurement ``delay_steps`` steps
+        old, held over the step (as ``stewart_env.simulator`` with ``control_period`` = dt), from
+        the current state; ``F0`` sets the actuators' initial filtered force. Returns the times,
+        leg lengths and applied forces at every step."""
+        m, d = self.mj, self.data
+        kp, kd = np.broadcast_to(np.asarray(kp, float), (6,)), np.broadcast_to(np.asarray(kd, float), (6,))
+        ff = np.zeros(6) if feedforward is None else np.asarray(feedforward, float)
+        if F0 is not None and m.na:
+            d.act[:] = F0
+        mujoco.mj_forward(m, d)
+        n = int(round(t_end / m.opt.timestep))
+        hist = [self.leg_state()] * (delay_steps + 1)
+        T, L, F = np.empty(n + 1), np.empty((n + 1, 6)), np.empty((n + 1, 6))
+        for k in range(n + 1):
+            Lk, _ = self.leg_state()
+            T[k], L[k], F[k] = d.time, Lk, d.actuator_force
+            if k == n:
+                break
+            Lm, dLm = hist[0]
+            d.ctrl[:] = kp * (L_ref - Lm) - kd * dLm + ff
+            mujoco.mj_step(m, d)
+            hist = hist[1:] + [self.leg_state()]
+        return T, L, F

@@ -89,3 +89,28 @@ def test_mujoco_trajectory_agrees(table1):
     # raw soft model: O(r) = 1e-4 of the motion; extrapolated: limited by the force hold, ~1e-6 of it
     assert np.abs(finals[1] - ref).max() <= 5e-4 * moved
     assert np.abs(_extrapolate(finals[0], finals[1]) - ref).max() <= 1e-5 * moved
+
+
+@pytest.mark.parametrize("kp, kd, amp, gc", [(3e5, 2e4, 0.02, True), (1e6, 3e4, 0.1, False), (8e5, 1e4, 0.05, True)])
+def test_the_mujoco_twin_with_the_realistic_actuator_agrees(table1, kp, kd, amp, gc):
+    """The realistic preset's actuator (4.4 kN limit, 6.4 ms lag) as MuJoCo's filter actuator with
+    ctrlrange and forcerange, the 1 kHz sampled PD on one-step-old measurements, against
+    stewart_env's simulate with the same preset (no noise): the leg lengths agree within 2e-5 of
+    the step over 0.5 s, saturating or not (measured 7.5e-7 to 8.2e-6: MuJoCo's soft constraints
+    carry a relative regularisation of about 1e-4 of the constraint forces, and the applied
+    forces differ by at most 2.6 N of 4.4 kN), and MuJoCo's forces never pass the limit."""
+    from stewart_env import missions, simulate
+
+    act, T = {"force_limit": 4400.0, "time_constant": 0.0064}, 1e-3
+    mis = missions.leg_step(table1, amp)
+    tr = simulate(table1, np.full(6, kp), np.full(6, kd), mis, t_end=0.5, dt=T, control_period=T, actuator=act, sensor={"delay": T},
+                  gravity_compensation=gc, record=True)  # fmt: skip
+    mj = MujocoStewart(table1, timestep=T, actuator=act)
+    mj.data.qpos[:], mj.data.qvel[:] = mj.state_from_pose(table1.home, np.zeros(6))
+    # the simulator starts the lagged force at the feed-forward of the reference at t = 0 (the target's static forces)
+    ff = table1.static_forces(mis.target_pose(table1)) if gc else None
+    t, L, F = mj.sampled_pd(kp, kd, table1.inverse_kinematics(table1.home) + amp, 0.5, delay_steps=1, feedforward=ff, F0=ff)
+    assert len(t) == len(tr.t) and np.allclose(t, tr.t, atol=1e-12)
+    assert np.abs(L - tr.L).max() <= 2e-5 * amp
+    assert np.abs(F).max() <= 4400.0 * (1 + 1e-12) and np.abs(F - tr.F).max() <= 5.0
+    assert np.abs(L - L[0]).max() > 0.5 * amp  # it moved
