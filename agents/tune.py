@@ -210,9 +210,7 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     action = machine.gains.to_action(kp, kd)
 
     def episode(**kw):
-        extra = dict(gains.get("env_kwargs") or {})
-        if gains.get("control_period") is not None:
-            extra["control_period"] = gains["control_period"]
+        extra = dict(gains.get("env_kwargs") or {})  # the task the gains were tuned on
         env = gym.make("StewartPD-v1", machine=spec, **extra, **kw)
         env.reset(seed=0)
         info = env.step(action)[4]
@@ -323,9 +321,17 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
         L += [machine.description + ".", ""]
     L += [f"Tuned by `{gains['agent']}` (seed {gains['seed']}, {gains['episodes_used']} episodes of {gains['budget']}) on "
           f"{'the robust task set (nominal step and circle, without payload and at half the payload range)' if len(gains['tasks']) > 1 else 'the nominal step'}; "
-          f"{gains['objective']}: **{gains['cost']:.6g}**.", ""]  # fmt: skip
+          f"{gains['objective']}: **{gains['cost']:.6g}**."
+          + (f" Task arguments: `{json.dumps(gains['env_kwargs'])}`." if gains.get("env_kwargs") else ""), ""]  # fmt: skip
     L += ["## The machine", "", "| parameter | value |", "| --- | --- |"]
-    L += [f"| {k} | {v} |" for k, v in machine.summary()]
+    L += [f"| {k} | {v} |" for k, v in machine.summary() if k not in ("actuator", "sensor", "control period (s)")]
+    # what the tuning and this report ran: the machine file's tables, a preset's, or arguments
+    tk = step_env.task
+    src = tk.sources
+    frm = lambda k: "" if src[k] in ("ideal", "continuous") else f"; from {src[k]}"  # noqa: E731
+    L += [f"| actuator (the task's{frm('actuator')}) | {'ideal' if tk.actuator.ideal else _fields(tk.actuator.to_dict())} |",
+          f"| sensor (the task's{frm('sensor')}) | {'ideal' if tk.sensor.ideal else _fields(tk.sensor.to_dict())} |",
+          f"| control period (s{frm('control_period')}) | {'continuous' if tk.control_period is None else f'{tk.control_period:g}'} |"]  # fmt: skip
     if machine.path:
         L += [f"| file | `{machine.path}` |"]
     if machine.source:
@@ -366,6 +372,10 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     path_md = os.path.join(out, "report.md")
     atomic_write(path_md, "\n".join(L).encode())
     return path_md
+
+
+def _fields(d: dict) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in d.items() if v is not None)
 
 
 def _fmt_req(key: str, v, S: float) -> str:
