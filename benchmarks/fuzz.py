@@ -92,6 +92,7 @@ def env_kwargs(rng: np.random.Generator) -> tuple[str, dict, int]:
         ]),
         "observe_randomisation": lambda: _pick(rng, [True, False]),
         "geometry": lambda: _pick(rng, ["table1", "table1-literal", "hex"]),
+        "distribution": lambda: _pick(rng, ["train", "train", "everything"]),
     }
     for k, f in choices.items():
         if rng.random() < 0.12:

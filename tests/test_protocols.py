@@ -80,3 +80,12 @@ def test_training_draws_are_seeded_apart_from_the_held_out_ones():
     assert prof.train_env["distribution"] == "train" and prof.budget == 3000 and len(prof.seeds) == 10
     assert {k: tuple(v) for k, v in prof.train_env["randomise"].items()} == RANDOMISED_MACHINE
     assert set(prof.agents) == set(load_profile("realistic").agents)
+
+
+def test_a_draw_the_machine_cannot_do_is_drawn_again():
+    """On table1-literal (home near a singularity) some leg-subset steps have no forward-kinematics
+    solution; the episode draws again (the fuzzer found the reset raising): every reset works."""
+    env = gym.make("StewartGainSchedule-v1", geometry="table1-literal", preset="realistic", distribution="train")
+    for s in range(60):
+        env.reset(seed=s)
+        assert np.isfinite(env.step(np.zeros(12, np.float32))[1])

@@ -107,6 +107,9 @@ def _train_draw(cfg: "TaskConfig", rng: np.random.Generator) -> dict[str, Any]:
 
 #: training distributions of the ``multi`` protocol: name -> the draw of one episode's task
 TRAIN_DISTRIBUTIONS = {"train": _train_draw}
+#: draws an episode tries before it falls back to the nominal step (a draw is refused when its
+#: leg-step target has no forward-kinematics solution on the machine, as on table1-literal)
+MAX_DRAWS = 20
 
 
 #: How a tracking mission starts: ``"hold"`` at rest at the PD's hold equilibrium of the gains
@@ -211,6 +214,8 @@ class TaskConfig:
         ts = machine.task.time_scale
         object.__setattr__(cfg, "sources", sources)
         object.__setattr__(cfg, "_args", args)
+        if dist is not None:  # the nominal step of the machine, the fallback of a draw
+            object.__setattr__(cfg, "_nominal", TaskConfig.build(**{k: v for k, v in args.items() if k != "distribution"}))
         # where each value the caller did not give comes from, for the error messages
         derived = {k: f"from {src}'s [task] {k}" for k in ("step_amplitude", "circle_radius") if getattr(cfg, k) is None}
         if cfg.circle_period is None:
@@ -427,18 +432,25 @@ class TaskConfig:
         by the episode as usual)."""
         if self.distribution is None:
             return self
-        drawn = TRAIN_DISTRIBUTIONS[self.distribution](self, rng)
-        args = {k: v for k, v in self._args.items() if k != "distribution"}
-        if args.get("payload_range") is not None:  # the caller's own payload range wins
-            drawn.pop("payload_range", None)
-        args.update(drawn)
-        key = json.dumps(drawn, sort_keys=True)
+        base = {k: v for k, v in self._args.items() if k != "distribution"}
         cache = self.__dict__.setdefault("_draws", {})
-        if key not in cache:
-            if len(cache) > 256:
-                cache.clear()
-            cache[key] = TaskConfig.build(**args)
-        return cache[key]
+        for _ in range(MAX_DRAWS):
+            drawn = TRAIN_DISTRIBUTIONS[self.distribution](self, rng)
+            if base.get("payload_range") is not None:  # the caller's own payload range wins
+                drawn.pop("payload_range", None)
+            key = json.dumps(drawn, sort_keys=True)
+            if key not in cache:
+                if len(cache) > 256:
+                    cache.clear()
+                try:
+                    cache[key] = TaskConfig.build(**{**base, **drawn})
+                except ValueError:  # a draw this machine cannot do (a leg-step target no pose reaches): draw again
+                    cache[key] = None
+            if cache[key] is not None:
+                return cache[key]
+        # no reachable draw in MAX_DRAWS (a machine near a singularity): the nominal step, which
+        # construction checked
+        return self._nominal
 
     def sample_episode(self, rng: np.random.Generator) -> tuple[Episode, int]:
         """An episode drawn from ``rng``: the payload, then the randomised values in the order of
