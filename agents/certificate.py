@@ -38,13 +38,11 @@ def default_poses(machine) -> list[list[float]]:
     offs = [np.zeros(6)] + [s * np.eye(6)[k] * (d if k < 3 else a) for k in (0, 1, 2) for s in (1, -1)] + [a * np.eye(6)[3], a * np.eye(6)[4]]
     poses = []
     for o in offs:
-        q = h + o
         for shrink in (1.0, 0.5, 0.25):  # pull a pose in until it is inside the stroke
             qq = h + o * shrink
             if bool(m.in_stroke(qq)) and float(np.linalg.cond(m.leg_jacobian(qq))) < 1e3:
                 poses.append(qq.tolist())
                 break
-        del q
     return poses
 
 

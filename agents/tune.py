@@ -328,6 +328,8 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     # what the tuning and this report ran: the machine file's tables, a preset's, or arguments
     tk = step_env.task
     src = tk.sources
+    from stewart_env.machine import _fields
+
     frm = lambda k: "" if src[k] in ("ideal", "continuous") else f"; from {src[k]}"  # noqa: E731
     L += [f"| actuator (the task's{frm('actuator')}) | {'ideal' if tk.actuator.ideal else _fields(tk.actuator.to_dict())} |",
           f"| sensor (the task's{frm('sensor')}) | {'ideal' if tk.sensor.ideal else _fields(tk.sensor.to_dict())} |",
@@ -372,10 +374,6 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
     path_md = os.path.join(out, "report.md")
     atomic_write(path_md, "\n".join(L).encode())
     return path_md
-
-
-def _fields(d: dict) -> str:
-    return ", ".join(f"{k} = {v:g}" for k, v in d.items() if v is not None)
 
 
 def _fmt_req(key: str, v, S: float) -> str:
