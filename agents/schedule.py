@@ -98,7 +98,7 @@ class _ScheduleScorer:
             for p, n in self.blocks(len(S)):
                 if r.done:
                     break
-                r.advance(gains[p][0], gains[p][1], n * env._steps_per_action)
+                r.advance(n * env._steps_per_action, gains[p][0], gains[p][1])
             info = env._episode_info(gains[-1][0], gains[-1][1], r.result(), False)
             costs[i] = info["cost"]
             infos.append({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in info.items()})

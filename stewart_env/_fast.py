@@ -8,6 +8,8 @@ the second joint axis ``a`` is a principal axis of the leg, ``W^T I W = I_zz g g
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -15,21 +17,56 @@ OK = 0
 FAIL_SINGULAR = 1
 
 
+class ActuatorParams(NamedTuple):
+    """A real actuator as the kernels take it: force limit ``flim`` (N, ``inf``: none) and force
+    lag ``tau`` (s, 0: none). An ideal actuator is ``None`` (its own compiled specialisation).
+    With arrays of N values it is a batch's actuators (row ``n``, or row 0 where one is shared)."""
+
+    flim: float
+    tau: float
+
+
+class Legs(NamedTuple):
+    """The legs at an evaluated state: lengths ``L``, rates ``dL``, applied forces ``F`` and
+    commanded forces ``U`` (each (6,), or (N, 6) for a batch)."""
+
+    L: np.ndarray
+    dL: np.ndarray
+    F: np.ndarray
+    U: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """Caller-owned buffers of the right-hand side: ``M`` (6, 6), ``h`` (6,), ``work`` (2, 3, 3)."""
+
+    M: np.ndarray
+    h: np.ndarray
+    work: np.ndarray
+
+
 @njit(cache=True)
-def closed_loop_rhs(
-    x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, xdot, L, dL, F, flim, tau, U
-):
+def new_scratch() -> Scratch:
+    """Fresh scratch buffers."""
+    return Scratch(np.empty((6, 6)), np.empty(6), np.empty((2, 3, 3)))
+
+
+@njit(cache=True)
+def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scratch, xdot, out):
     """``xdot = f(x)`` for state ``x = [q, qd]`` (or ``[q, qd, F]`` with an actuator lag) under
     the PD law (eq. 15) plus feed-forward, through the actuator.
 
-    The commanded force is ``u = Kp (Lr - L) + Kd (dLr - dL) + Fff`` (``Fhold`` if ``use_hold``),
-    written to ``U``. ``flim is None`` is the ideal actuator (``F = u``, compiled without the
-    actuator code); otherwise the actuator saturates it at ``+-flim`` (``inf``: no limit); with
-    ``tau > 0`` the applied force is the lagged state ``x[12:18]``,
-    ``tau dF/dt = clip(u) - F``, otherwise ``F = clip(u)``. Writes leg lengths ``L``, rates
-    ``dL`` and applied forces ``F``; ``M`` (6, 6), ``h`` (6,) and ``work`` (2, 3, 3) are scratch
-    buffers. Returns a status code (``OK`` or ``FAIL_SINGULAR``).
+    ``machine`` is a :class:`~stewart_env.model.KernelParams`; ``act`` an
+    :class:`ActuatorParams` or ``None`` for the ideal actuator (``F = u``: numba compiles that
+    specialisation without the actuator code); ``scratch`` a :class:`Scratch`; ``out`` a
+    :class:`Legs` that receives the leg lengths, rates, applied forces and commands. The commanded
+    force is ``u = Kp (Lr - L) + Kd (dLr - dL) + Fff`` (``Fhold`` if ``use_hold``). A real
+    actuator saturates it at ``+-act.flim`` (``inf``: no limit); with ``act.tau > 0`` the applied
+    force is the lagged state ``x[12:18]``, ``tau dF/dt = clip(u) - F``, otherwise
+    ``F = clip(u)``. Returns a status code (``OK`` or ``FAIL_SINGULAR``).
     """
+    B, P, legp, mp, Ip, g = machine.B, machine.P, machine.legp, machine.mp, machine.Ip, machine.g
+    M, h, work = scratch.M, scratch.h, scratch.work
+    L, dL, F, U = out.L, out.dL, out.F, out.U
     ph, th, ps = x[3], x[4], x[5]
     cph, sph = np.cos(ph), np.sin(ph)
     cth, sth = np.cos(th), np.sin(th)
@@ -176,9 +213,10 @@ def closed_loop_rhs(
         else:
             ui = kp[i] * (Lr[i] - Li) + kd[i] * (dLr[i] - Ld) + Fff[i]
         U[i] = ui
-        if flim is None:  # the ideal actuator: compiled without the actuator code (numba prunes the branch)
+        if act is None:  # the ideal actuator: compiled without the actuator code (numba prunes the branch)
             Fi = ui
         else:
+            flim, tau = act.flim, act.tau
             uc = min(max(ui, -flim), flim)
             if tau > 0.0:
                 Fs = x[12 + i]

@@ -155,11 +155,29 @@ def episode_cost(
     return out
 
 
+@dataclass(frozen=True)
+class RunningCost:
+    """The cost accumulated so far by an unfinished episode as a function of its normalised IAE:
+    ``w1 * IAE(t) / divisor`` (``divisor`` the tracking scale, 1 for a step). The one definition:
+    :func:`running_cost`, the rollouts' ``cost_so_far`` and the gain-schedule envs use it, for a
+    number or an array of them."""
+
+    w1: float
+    divisor: float = 1.0
+
+    @classmethod
+    def of(cls, *, tracking: bool, scale: float, w: CostWeights = PAPER_WEIGHTS) -> "RunningCost":
+        return cls(w.w1, scale if tracking else 1.0)
+
+    def __call__(self, iae):
+        return self.w1 * iae / self.divisor
+
+
 def running_cost(iae: float, *, tracking: bool, scale: float, w: CostWeights = PAPER_WEIGHTS) -> float:
     """The cost accumulated so far by an unfinished episode, ``w1 * IAE(t)`` (normalised): the
     gain-schedule env pays it interval by interval, and its last reward adds
     ``episode_cost - running_cost`` so that the rewards sum to minus the episode cost."""
-    return w.w1 * iae / (scale if tracking else 1.0)
+    return RunningCost.of(tracking=tracking, scale=scale, w=w)(iae)
 
 
 def cost_terms(metrics: Mapping[str, float], failure: str | None, t_end: float, stroke_span: float, w: CostWeights = PAPER_WEIGHTS, objective: str = DEFAULT_OBJECTIVE) -> dict[str, float]:

@@ -61,6 +61,8 @@ class KernelParams(NamedTuple):
     mp: float
     Ip: np.ndarray
     g: np.ndarray
+    lo: float  # the stroke: leg lengths outside [lo, hi] end a rollout
+    hi: float
 
 
 class ForwardKinematicsError(RuntimeError):
@@ -327,8 +329,11 @@ class StewartModel:
     def kernel_params(self) -> "KernelParams":
         """The machine as the compiled kernels take it (plain arrays): joints ``B``, ``P``; the leg
         table ``legp`` (6, 10: lower mass, com, 3 inertias, upper mass, com, 3 inertias); platform
-        mass with payload ``mp``; platform inertia ``Ip``; gravity vector ``g``."""
-        return KernelParams(*self._dyn())
+        mass with payload ``mp``; platform inertia ``Ip``; gravity vector ``g``; the stroke
+        ``lo``, ``hi``. With arrays of N masses (and N leg tables or inertias) it is a batch's
+        machines (row ``n``, or row 0 where one is shared)."""
+        lo, hi = self.stroke
+        return KernelParams(*self._dyn(), float(lo), float(hi))
 
     def __repr__(self) -> str:
         return (

@@ -15,16 +15,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
-
-from ._fast import OK, closed_loop_rhs
+from . import _kernel as K
+from ._fast import ActuatorParams, Legs
+from ._kernel import STATUS_DIVERGED, STATUS_NO_HOLD, STATUS_OK, STATUS_SINGULAR, STATUS_STROKE, Noise, ObsSpec, Plan, Recording, Reference, State
 from .actuators import Actuator, Sensor
-from .cost import SETTLED_BEFORE
-from .gains import _map_action
+from .cost import RunningCost
+from .gains import GainBox
 from .missions import Mission
 from .model import StewartModel
 
-__all__ = ["Trajectory", "SimOptions", "ClosedLoopRollout", "simulate", "simulate_batch", "hold_equilibrium", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
+__all__ = ["Trajectory", "SimOptions", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs", "simulate", "simulate_batch", "hold_equilibrium", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
 
 #: Default integration step (s). With the start-up refinement below, RK4 at 1 ms keeps leg
 #: lengths and platform position within 1e-7 m of a run at 1/8 of the step at the upper gain
@@ -40,421 +40,6 @@ STARTUP_SPAN = 0.02
 STARTUP_SUBSTEPS = 8
 #: The 2 % settling criterion of the paper, as a fraction of the step size, around the final value.
 SETTLING_BAND = 0.02
-
-STATUS_OK, STATUS_SINGULAR, STATUS_STROKE, STATUS_DIVERGED, STATUS_NO_HOLD = 0, 1, 2, 3, 4
-
-
-@njit(cache=True, inline="always")
-def _ref_index(const: bool, j: int) -> int:
-    return 0 if const else j
-
-
-# indices of the running-metrics vector ``acc`` that carries a rollout between intervals
-_A_T, _A_IAE, _A_SPREV, _A_MK, _A_OVER, _A_T10, _A_T90, _A_PEAK = 0, 1, 2, 3, 4, 5, 6, 7
-_A_TMAX, _A_TSUM, _A_OMAX, _A_NEV, _A_NREC, _A_FLEG, _A_FVAL, _A_STATUS, _A_HPREV = 8, 9, 10, 11, 12, 13, 14, 15, 16
-_A_PEAKALL = 17  # largest applied |F| over every RK4 stage
-_N_ACC = 18
-
-
-@njit(cache=True)
-def new_accumulator() -> np.ndarray:
-    """The running metrics of a rollout that has not started."""
-    acc = np.zeros(_N_ACC)
-    acc[_A_T10] = acc[_A_T90] = -1.0
-    acc[_A_FLEG] = -1.0
-    return acc
-
-
-@njit(cache=True)
-def _advance(
-    x, acc, Fhold, Lh, dLh, Ch, k_start, k_stop, continuation,
-    refL, refdL, refF, refpose, const, kp, kd, dt, sample_every, hold_every, n_fine, n_sub,
-    B, P, legp, mp, Ip, g, lo, hi, A, dnorm, flim, tau, delay, noiseL, noisedL, record,
-    rec_x, rec_L, rec_dL, rec_F, rec_U, rec_Lr, rec_dLr, rec_pose, L, dL, F, U,
-):  # fmt: skip
-    """Advance a closed-loop RK4 rollout from coarse step ``k_start`` to ``k_stop``, in place.
-
-    ``x`` (state ``[q, qd]``, or ``[q, qd, F]`` when the actuator lags, ``tau > 0``), ``acc``
-    (running metrics, indices ``_A_*``), ``Fhold`` (the held command) and ``Lh`` / ``dLh`` /
-    ``Ch`` (leg lengths, rates and cumulative normalised IAE per step) carry the rollout between
-    calls, so a rollout split into intervals gives exactly the numbers of a single call; with
-    ``continuation`` the state at ``k_start`` was already scored by the previous call. On return
-    ``L``, ``dL``, ``F``, ``U`` hold the legs, applied and commanded forces of the last evaluated
-    state. The first ``n_fine`` steps are split into ``n_sub`` sub-steps (constant references
-    only): the fast transient after a step discontinuity is resolved, and the rest runs at ``dt``.
-
-    With a sampled controller (``hold_every > 0``) the command is computed every ``hold_every``
-    steps from the legs measured ``delay`` steps earlier plus the noise rows ``noiseL[s]``,
-    ``noisedL[s]`` of sample ``s`` (arrays of zero rows: no noise), and held in between.
-    """
-    status = int(acc[_A_STATUS])
-    if status != STATUS_OK:
-        return
-    nx = 12 if flim is None else (18 if tau > 0.0 else 12)  # flim None: the ideal actuator, nx a constant
-    xs = np.empty(18)
-    k1 = np.empty(18)
-    k2 = np.empty(18)
-    k3 = np.empty(18)
-    k4 = np.empty(18)
-    M = np.empty((6, 6))
-    h = np.empty(6)
-    work = np.empty((2, 3, 3))
-    Lx = np.empty(6)
-    dLx = np.empty(6)
-    Fx = np.empty(6)
-    Ux = np.empty(6)
-    t_last = acc[_A_T]
-    iae = acc[_A_IAE]
-    S_prev = acc[_A_SPREV]
-    mk = acc[_A_MK]
-    overshoot = acc[_A_OVER]
-    t10 = acc[_A_T10]
-    t90 = acc[_A_T90]
-    peak = acc[_A_PEAK]
-    peak_all = acc[_A_PEAKALL]
-    tmax = acc[_A_TMAX]
-    tsum = acc[_A_TSUM]
-    omax = acc[_A_OMAX]
-    nev = int(acc[_A_NEV])
-    n_rec = int(acc[_A_NREC])
-    fail_leg = int(acc[_A_FLEG])
-    fail_val = acc[_A_FVAL]
-    hprev = acc[_A_HPREV]
-    use_hold = hold_every > 0
-    sensing = use_hold and (delay > 0 or noiseL.shape[0] > 0)
-    k = k_start
-    t = k * dt
-    sub = 0
-    n_inner = n_sub if k < n_fine else 1
-    hstep = dt / n_inner
-    skip = continuation
-    while True:
-        # ---- evaluate the state at time t (k coarse steps plus sub sub-steps)
-        j0 = _ref_index(const, 2 * k)
-        at_coarse = sub == 0
-        if use_hold and at_coarse and k % hold_every == 0:
-            # a controller sample: the command from the (measured) legs, held until the next one
-            st = closed_loop_rhs(x, refL[j0], refdL[j0], refF[j0], kp, kd, Fhold, False, B, P, legp, mp, Ip, g, M, h, work, k1, L, dL, F, flim, tau, U)
-            if sensing:
-                jm = max(k - delay, 0)  # before t = 0 the machine was at rest at its start
-                s_i = k // hold_every
-                for i in range(6):
-                    Lm = L[i] if jm == k else Lh[jm, i]
-                    dLm = dL[i] if jm == k else dLh[jm, i]
-                    if noiseL.shape[0] > 0:
-                        Lm += noiseL[s_i, i]
-                        dLm += noisedL[s_i, i]
-                    Fhold[i] = kp[i] * (refL[j0, i] - Lm) + kd[i] * (refdL[j0, i] - dLm) + refF[j0, i]
-                st |= closed_loop_rhs(x, refL[j0], refdL[j0], refF[j0], kp, kd, Fhold, True, B, P, legp, mp, Ip, g, M, h, work, k1, L, dL, F, flim, tau, U)
-            else:
-                for i in range(6):
-                    Fhold[i] = U[i]
-        else:
-            st = closed_loop_rhs(x, refL[j0], refdL[j0], refF[j0], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k1, L, dL, F, flim, tau, U)
-        if st != OK:
-            status = STATUS_SINGULAR
-            break
-        for i in range(6):
-            if abs(F[i]) > peak_all:
-                peak_all = abs(F[i])
-        for i in range(6):
-            if not (L[i] >= lo and L[i] <= hi):
-                status = STATUS_STROKE
-                fail_leg = i
-                fail_val = L[i]
-                break
-        if status != STATUS_OK:
-            break
-        if skip:  # scored at the end of the previous interval
-            skip = False
-        else:
-            t_last = t
-            S = 0.0
-            mk = 0.0
-            ymin = 1e300
-            for i in range(6):
-                e = (refL[j0, i] - L[i]) / A
-                ae = abs(e)
-                S += ae
-                if ae > mk:
-                    mk = ae
-                if dnorm[i] != 0.0:
-                    y = 1.0 - e / dnorm[i]
-                    if y - 1.0 > overshoot:
-                        overshoot = y - 1.0
-                    if y < ymin:
-                        ymin = y
-                if abs(F[i]) > peak:
-                    peak = abs(F[i])
-            if nev > 0:
-                iae += 0.5 * hprev * (S + S_prev)
-            if t10 < 0.0 and ymin >= 0.1:
-                t10 = t
-            if t90 < 0.0 and ymin >= 0.9:
-                t90 = t
-            pe = 0.0
-            for c in range(3):
-                pe += (refpose[j0, c] - x[c]) ** 2
-            oe = max(abs(refpose[j0, 3] - x[3]), abs(refpose[j0, 4] - x[4]), abs(refpose[j0, 5] - x[5]))
-            if pe > tmax * tmax:
-                tmax = math.sqrt(pe)
-            omax = max(omax, oe)
-            nev += 1
-            S_prev = S
-            if at_coarse:
-                tsum += pe
-                n_rec += 1
-                for i in range(6):
-                    Lh[k, i] = L[i]
-                    dLh[k, i] = dL[i]
-                Ch[k] = iae
-                if record and k % sample_every == 0:
-                    n = k // sample_every
-                    for c in range(12):
-                        rec_x[n, c] = x[c]
-                    for i in range(6):
-                        rec_L[n, i] = L[i]
-                        rec_dL[n, i] = dL[i]
-                        rec_F[n, i] = F[i]
-                        rec_U[n, i] = U[i]
-                        rec_Lr[n, i] = refL[j0, i]
-                        rec_dLr[n, i] = refdL[j0, i]
-                        rec_pose[n, i] = refpose[j0, i]
-        if k == k_stop and at_coarse:
-            break
-        # ---- one RK4 (sub-)step, the PD law and the actuator evaluated at every stage
-        j1 = _ref_index(const, 2 * k + 1)
-        j2 = _ref_index(const, 2 * k + 2)
-        for c in range(nx):
-            xs[c] = x[c] + 0.5 * hstep * k1[c]
-        st = closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k2, Lx, dLx, Fx, flim, tau, Ux)
-        for i in range(6):
-            if abs(Fx[i]) > peak_all:
-                peak_all = abs(Fx[i])
-        for c in range(nx):
-            xs[c] = x[c] + 0.5 * hstep * k2[c]
-        st |= closed_loop_rhs(xs, refL[j1], refdL[j1], refF[j1], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k3, Lx, dLx, Fx, flim, tau, Ux)
-        for i in range(6):
-            if abs(Fx[i]) > peak:
-                peak = abs(Fx[i])
-            if abs(Fx[i]) > peak_all:
-                peak_all = abs(Fx[i])
-        for c in range(nx):
-            xs[c] = x[c] + hstep * k3[c]
-        st |= closed_loop_rhs(xs, refL[j2], refdL[j2], refF[j2], kp, kd, Fhold, use_hold, B, P, legp, mp, Ip, g, M, h, work, k4, Lx, dLx, Fx, flim, tau, Ux)
-        for i in range(6):
-            if abs(Fx[i]) > peak_all:
-                peak_all = abs(Fx[i])
-        if st != OK:
-            status = STATUS_SINGULAR
-            break
-        bad = False
-        for c in range(nx):
-            x[c] += hstep / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
-            if not np.isfinite(x[c]):
-                bad = True
-        if bad or abs(x[4]) > 1.4 or abs(x[3]) > 1.4:
-            status = STATUS_DIVERGED
-            break
-        hprev = hstep
-        sub += 1
-        if sub >= n_inner:
-            sub = 0
-            k += 1
-            n_inner = n_sub if k < n_fine else 1
-            hstep = dt / n_inner
-            t = k * dt
-        else:
-            t = k * dt + sub * hstep
-    acc[_A_T] = t_last
-    acc[_A_IAE] = iae
-    acc[_A_SPREV] = S_prev
-    acc[_A_MK] = mk
-    acc[_A_OVER] = overshoot
-    acc[_A_T10] = t10
-    acc[_A_T90] = t90
-    acc[_A_PEAK] = peak
-    acc[_A_PEAKALL] = peak_all
-    acc[_A_TMAX] = tmax
-    acc[_A_TSUM] = tsum
-    acc[_A_OMAX] = omax
-    acc[_A_NEV] = nev
-    acc[_A_NREC] = n_rec
-    acc[_A_FLEG] = fail_leg
-    acc[_A_FVAL] = fail_val
-    acc[_A_STATUS] = status
-    acc[_A_HPREV] = hprev
-
-
-@njit(cache=True)
-def _advance_observe(
-    action, kp, kd, k_start, k_stop, continuation, c0, span, obs, fl, it,
-    x, acc, Fhold, Lh, dLh, Ch, refL, refdL, refF, refpose, B, P, legp, Ip, g, dnorm, flim, noiseL, noisedL, rec, L, dL, F, U,
-):  # fmt: skip
-    """The gain-schedule environment's step in one call: the 12 actions mapped into ``kp``,
-    ``kd`` (:func:`stewart_env.gains._map_action`: checked, clipped, log scale), :func:`_advance`
-    to ``k_stop`` (not recording), and the leg errors, rate errors and elapsed time written into
-    ``obs[:13]`` (the arithmetic of ``StewartGainScheduleEnv._write_obs``). The scalars come
-    packed, to keep the call short: ``fl`` = ``[obs_scale, rate_time, obs_clip, t_end, dt, mp, lo,
-    hi, A, tau]``, ``it`` = ``[const, sample_every, hold_every, n_fine, n_sub, delay]``; ``rec``
-    stands for the eight recording arrays. Returns ``(k, flags)``: the coarse step reached and
-    the action's flags (2: not finite, and nothing was done)."""
-    flags = _map_action(action, c0, span, kp, kd)
-    if flags == 2:
-        return k_start, flags
-    obs_scale, rate_time, obs_clip, t_end, dt = fl[0], fl[1], fl[2], fl[3], fl[4]
-    const = it[0] != 0
-    _advance(
-        x, acc, Fhold, Lh, dLh, Ch, k_start, k_stop, continuation, refL, refdL, refF, refpose, const, kp, kd, dt, it[1],
-        it[2], it[3], it[4], B, P, legp, fl[5], Ip, g, fl[6], fl[7], fl[8], dnorm, flim, fl[9], it[5], noiseL, noisedL, False,
-        rec, rec, rec, rec, rec, rec, rec, rec, L, dL, F, U,
-    )  # fmt: skip
-    k = k_stop if int(acc[_A_STATUS]) == STATUS_OK else int(np.rint(acc[_A_T] / dt))
-    j = _ref_index(const, 2 * k)
-    for i in range(6):
-        obs[i] = min(max((refL[j, i] - L[i]) / obs_scale, -obs_clip), obs_clip)
-        obs[6 + i] = min(max((refdL[j, i] - dL[i]) * rate_time / obs_scale, -obs_clip), obs_clip)
-    obs[12] = min(1.0, k * dt / t_end)
-    return k, flags
-
-
-@njit(cache=True)
-def _last_exit(Lh, Ch, n_steps, dt, A, band, centre):
-    """``(ts, iae_ts)``: the last exit of the legs from the band of +-band*A around ``centre``
-    (6 leg lengths), linearly interpolated between steps, and the IAE accumulated up to it."""
-    d_next = 0.0
-    for kk in range(n_steps, -1, -1):
-        d = 0.0
-        for i in range(6):
-            d = max(d, abs(Lh[kk, i] - centre[i]) / A)
-        if d > band:
-            if kk == n_steps:
-                return n_steps * dt, Ch[n_steps]  # still outside the band at the horizon
-            frac = (d - band) / (d - d_next)
-            return (kk + frac) * dt, Ch[kk] + frac * (Ch[kk + 1] - Ch[kk])
-        d_next = d
-    return 0.0, 0.0
-
-
-# slots of a finished rollout's metrics vector (``_finalize`` writes them, ``_metrics_dict`` names them)
-_M_STATUS, _M_T, _M_IAE_TS, _M_TS, _M_IAE, _M_OVER, _M_T10, _M_T90, _M_MK, _M_PEAK = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
-_M_TMAX, _M_TRMS, _M_OMAX, _M_NEV, _M_FLEG, _M_FVAL, _M_FINAL, _M_TS_C, _M_IAE_C, _M_PEAKALL = 10, 11, 12, 13, 14, 15, 16, 17, 18, 19
-_N_METRICS = 20
-
-
-@njit(cache=True)
-def _finalize(acc, Lh, Ch, n_steps, dt, A, band, centre, metrics):
-    """Metrics vector of a finished rollout (slots ``_M_*``). The settling time is the last exit
-    from the band of +-band*A around the final leg lengths (and the IAE is integrated up to it);
-    where ``centre`` is finite, a second settling time is measured around those leg lengths."""
-    status = int(acc[_A_STATUS])
-    ts = -1.0
-    iae_ts = 0.0
-    tc = -1.0
-    iae_c = 0.0
-    if status == STATUS_OK:
-        ts, iae_ts = _last_exit(Lh, Ch, n_steps, dt, A, band, Lh[n_steps])
-        if np.isfinite(centre[0]):
-            tc, iae_c = _last_exit(Lh, Ch, n_steps, dt, A, band, centre)
-    metrics[_M_STATUS] = status
-    metrics[_M_T] = acc[_A_T]
-    metrics[_M_IAE_TS] = iae_ts
-    metrics[_M_TS] = ts
-    metrics[_M_IAE] = acc[_A_IAE]
-    metrics[_M_OVER] = acc[_A_OVER]
-    metrics[_M_T10] = acc[_A_T10]
-    metrics[_M_T90] = acc[_A_T90]
-    metrics[_M_MK] = acc[_A_MK]
-    metrics[_M_PEAK] = acc[_A_PEAK]
-    metrics[_M_TMAX] = acc[_A_TMAX]
-    metrics[_M_TRMS] = math.sqrt(acc[_A_TSUM] / max(acc[_A_NREC], 1.0))
-    metrics[_M_OMAX] = acc[_A_OMAX]
-    metrics[_M_NEV] = acc[_A_NEV]
-    metrics[_M_FLEG] = acc[_A_FLEG]
-    metrics[_M_FVAL] = acc[_A_FVAL]
-    metrics[_M_FINAL] = acc[_A_SPREV]
-    metrics[_M_TS_C] = tc
-    metrics[_M_IAE_C] = iae_c
-    metrics[_M_PEAKALL] = acc[_A_PEAKALL]
-
-
-@njit(cache=True, parallel=True)
-def _rollout_batch(
-    x0, refL, refdL, refF, refpose, const, kp, kd, dt, n_steps, sample_every, hold_every, n_fine, n_sub,
-    B, P, legpN, mpN, IpN, g, lo, hi, A, dnorm, flimN, tauN, delay, noiseL, noisedL, band, centre, record,
-    rec_x, rec_L, rec_dL, rec_F, rec_U, rec_Lr, rec_dLr, rec_pose, metrics,
-):  # fmt: skip
-    """Rollout ``n`` uses gains ``kp[n]``, ``kd[n]``, platform mass ``mpN[n]``, and row ``n`` (or
-    row 0 where one row is shared) of the start states ``x0``, feed-forward ``refF``, leg
-    parameters ``legpN``, platform inertias ``IpN``, force limits ``flimN``, time constants
-    ``tauN``, sensor noise ``noiseL`` / ``noisedL`` and band centres ``centre``."""
-    for n in prange(kp.shape[0]):
-        r = n * np.int64(record)
-        rf = n * np.int64(refF.shape[0] > 1)
-        x = x0[n * np.int64(x0.shape[0] > 1)].copy()
-        acc = new_accumulator()
-        Fhold = np.zeros(6)
-        Lh = np.empty((n_steps + 1, 6))
-        dLh = np.empty((n_steps + 1, 6))
-        Ch = np.empty(n_steps + 1)
-        L = np.empty(6)
-        dL = np.empty(6)
-        F = np.empty(6)
-        U = np.empty(6)
-        rn = n * np.int64(noiseL.shape[0] > 1)
-        legp = legpN[n * np.int64(legpN.shape[0] > 1)]
-        Ip = IpN[n * np.int64(IpN.shape[0] > 1)]
-        if flimN is None:  # every rollout ideal: the specialisation without actuator code
-            _advance(
-                x, acc, Fhold, Lh, dLh, Ch, 0, n_steps, False,
-                refL, refdL, refF[rf], refpose, const, kp[n], kd[n], dt, sample_every, hold_every, n_fine, n_sub,
-                B, P, legp, mpN[n], Ip, g, lo, hi, A, dnorm, None, 0.0, delay, noiseL[rn], noisedL[rn], record,
-                rec_x[r], rec_L[r], rec_dL[r], rec_F[r], rec_U[r], rec_Lr[r], rec_dLr[r], rec_pose[r], L, dL, F, U,
-            )  # fmt: skip
-        else:
-            _advance(
-                x, acc, Fhold, Lh, dLh, Ch, 0, n_steps, False,
-                refL, refdL, refF[rf], refpose, const, kp[n], kd[n], dt, sample_every, hold_every, n_fine, n_sub,
-                B, P, legp, mpN[n], Ip, g, lo, hi, A, dnorm,
-                flimN[n * np.int64(flimN.shape[0] > 1)], tauN[n * np.int64(tauN.shape[0] > 1)], delay, noiseL[rn], noisedL[rn], record,
-                rec_x[r], rec_L[r], rec_dL[r], rec_F[r], rec_U[r], rec_Lr[r], rec_dLr[r], rec_pose[r], L, dL, F, U,
-            )  # fmt: skip
-        _finalize(acc, Lh, Ch, n_steps, dt, A, band, centre[n * np.int64(centre.shape[0] > 1)], metrics[n])
-
-
-@njit(cache=True, parallel=True)
-def _advance_many(
-    active, X, ACC, FHOLD, LH, DLH, CH, K0, K1, CONT,
-    refL, refdL, refF, refpose, const, KP, KD, dt, sample_every, hold_every, n_fine, n_sub,
-    B, P, legpN, mpN, IpN, g, lo, hi, A, dnorm, flimN, tauN, delay, noiseL, noisedL, Lb, dLb, Fb, Ub,
-):  # fmt: skip
-    """:func:`_advance` for the rollouts ``active`` of a batch at once (one interval each, from
-    ``K0[n]`` to ``K1[n]``), in parallel; row ``n`` of every array is rollout ``n`` (row 0 where
-    one row is shared). The same arithmetic as one :class:`ClosedLoopRollout` per row."""
-    rec12 = np.zeros((1, 12))
-    rec6 = np.zeros((1, 6))
-    for j in prange(active.shape[0]):
-        n = active[j]
-        legp = legpN[n * np.int64(legpN.shape[0] > 1)]
-        Ip = IpN[n * np.int64(IpN.shape[0] > 1)]
-        rf = refF[n * np.int64(refF.shape[0] > 1)]
-        nL = noiseL[n * np.int64(noiseL.shape[0] > 1)]
-        ndL = noisedL[n * np.int64(noisedL.shape[0] > 1)]
-        if flimN is None:  # every rollout ideal
-            _advance(
-                X[n], ACC[n], FHOLD[n], LH[n], DLH[n], CH[n], K0[n], K1[n], CONT[n],
-                refL, refdL, rf, refpose, const, KP[n], KD[n], dt, sample_every, hold_every, n_fine, n_sub,
-                B, P, legp, mpN[n], Ip, g, lo, hi, A, dnorm, None, 0.0, delay, nL, ndL, False,
-                rec12, rec6, rec6, rec6, rec6, rec6, rec6, rec6, Lb[n], dLb[n], Fb[n], Ub[n],
-            )  # fmt: skip
-        else:
-            _advance(
-                X[n], ACC[n], FHOLD[n], LH[n], DLH[n], CH[n], K0[n], K1[n], CONT[n],
-                refL, refdL, rf, refpose, const, KP[n], KD[n], dt, sample_every, hold_every, n_fine, n_sub,
-                B, P, legp, mpN[n], Ip, g, lo, hi, A, dnorm, flimN[n], tauN[n], delay, nL, ndL, False,
-                rec12, rec6, rec6, rec6, rec6, rec6, rec6, rec6, Lb[n], dLb[n], Fb[n], Ub[n],
-            )  # fmt: skip
-
 
 @dataclass
 class Trajectory:
@@ -628,56 +213,16 @@ def _setup(model: StewartModel, mission: Mission, opts: SimOptions) -> dict:
             dnorm = np.where(np.abs(d) >= 1e-3 * A, d / A, 0.0)
     else:
         A, dnorm = 1.0, np.zeros(6)
+    Lr, dLr, pose = np.ascontiguousarray(Lr), np.ascontiguousarray(dLr), np.ascontiguousarray(pose)
+    n_fine = int(math.ceil(STARTUP_SPAN / dt - 1e-9)) if const and hold_every == 0 else 0
     return dict(
-        x0=x0, Lr=np.ascontiguousarray(Lr), dLr=np.ascontiguousarray(dLr), gravity_compensation=bool(opts.gravity_compensation),
-        pose=np.ascontiguousarray(pose), const=const, dt=dt, n_steps=n_steps, sample_every=sample_every,
+        x0=x0, Lr=Lr, dLr=dLr, gravity_compensation=bool(opts.gravity_compensation),
+        pose=pose, const=const, dt=dt, n_steps=n_steps, sample_every=sample_every,
         hold_every=hold_every, A=float(A), dnorm=dnorm, hold_start=hold, equilibrium_band=opts.band_centre == "equilibrium" and const,
-        n_fine=int(math.ceil(STARTUP_SPAN / dt - 1e-9)) if const and hold_every == 0 else 0, n_sub=STARTUP_SUBSTEPS,
         actuator=opts.actuator, sensor=sensor, delay=delay, noise_seed=opts.noise_seed,
+        ref=Reference(Lr, dLr, pose, bool(const), float(A), dnorm),
+        plan=Plan(dt, n_steps, sample_every, hold_every, n_fine, STARTUP_SUBSTEPS, delay, False, SETTLING_BAND),
     )  # fmt: skip
-
-
-_FAIL = {STATUS_SINGULAR: "singular", STATUS_STROKE: "stroke", STATUS_DIVERGED: "diverged"}
-
-
-def _metrics_dict(m: np.ndarray, A: float, t_end: float) -> dict[str, float]:
-    ok = m[_M_STATUS] == STATUS_OK
-    settled = ok and m[_M_TS] <= SETTLED_BEFORE * t_end
-    has_c = ok and m[_M_TS_C] >= 0
-    return {
-        "t_end": float(m[_M_T]),
-        "iae": float(m[_M_IAE_TS]),  # normalised sum_i int |e_i| / A dt up to the settling time
-        "settling_time_raw": float(m[_M_TS]) if ok else math.nan,
-        "iae_total": float(m[_M_IAE]),
-        "settling_time": float(m[_M_TS]) if settled else math.nan,
-        "settled": bool(settled),
-        "overshoot": float(m[_M_OVER]),
-        "rise_time": float(m[_M_T90] - m[_M_T10]) if m[_M_T10] >= 0 and m[_M_T90] >= 0 else math.nan,
-        "steady_state_error": float(m[_M_MK] * A),  # m, max over legs at the last time
-        "peak_force": float(m[_M_PEAK]),  # applied, at the coarse steps and the midpoint stage
-        "peak_force_stages": float(m[_M_PEAKALL]),  # applied, over every RK4 stage
-        "task_error_max": float(m[_M_TMAX]),
-        "task_error_rms": float(m[_M_TRMS]),
-        "orientation_error_max": float(m[_M_OMAX]),
-        "step_size": float(A),
-        "horizon": float(t_end),
-        "final_error": float(m[_M_FINAL]),  # normalised sum_i |e_i(T)| / A at the last time
-        "settling_time_equilibrium": float(m[_M_TS_C]) if has_c else math.nan,
-        "iae_equilibrium": float(m[_M_IAE_C]) if has_c else math.nan,
-    }
-
-
-def _failure(m: np.ndarray) -> str | None:
-    s = int(m[_M_STATUS])
-    if s == STATUS_OK:
-        return None
-    if s == STATUS_STROKE:
-        return f"stroke: leg {int(m[_M_FLEG]) + 1} length {m[_M_FVAL]:.4f} m outside the stroke at t = {m[_M_T]:.4f} s"
-    if s == STATUS_SINGULAR:
-        return f"singular: the pose became singular after t = {m[_M_T]:.4f} s"
-    if s == STATUS_NO_HOLD:
-        return "no hold: the PD law has no rest equilibrium at the start pose with these gains (the sag leaves the workspace, or the holding force exceeds the actuator's limit)"
-    return f"diverged: non-finite or runaway state after t = {m[_M_T]:.4f} s"
 
 
 def _payloads(model: StewartModel, payload: Any, N: int) -> np.ndarray:
@@ -776,13 +321,13 @@ def _actuator_arrays(actuators: list[Actuator]) -> tuple[np.ndarray, np.ndarray,
     return np.ascontiguousarray(flim), np.ascontiguousarray(tau), bool(np.any(tau > 0))
 
 
-def _kernel_actuators(actuators: list[Actuator], flim: np.ndarray, tau: np.ndarray):
-    """What the kernels take: ``(None, None)`` when every actuator is ideal (their compiled
-    specialisation without actuator code, the speed of the simulator before actuators), else the
-    arrays."""
+def _kernel_actuators(actuators: list[Actuator], flim: np.ndarray, tau: np.ndarray) -> ActuatorParams | None:
+    """The actuators as the kernels take them: ``None`` when every one is ideal (their compiled
+    specialisation without actuator code, the speed of the simulator before actuators), else an
+    :class:`~stewart_env._fast.ActuatorParams` of the arrays."""
     if all(a.ideal for a in actuators):
-        return None, None
-    return flim, tau
+        return None
+    return ActuatorParams(flim, tau)
 
 
 def _start_states(model, kp, setup, payloads, Fff, flim, lag):
@@ -858,20 +403,16 @@ def _run(model, kp, kd, setup, record, payloads=None, actuators=None):
     noiseL, noisedL = _noise(s, N)
     n_rec = s["n_steps"] // s["sample_every"] + 1 if record else 1
     R = N if record else 1
-    rec = [np.zeros((R, n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6, 6)]
-    metrics = np.zeros((N, _N_METRICS))
-    lo, hi = model.stroke
+    rec = Recording(*(np.zeros((R, n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6, 6)))
+    metrics = np.zeros((N, K.N_METRICS))
     kpar = model.kernel_params()
-    mpN = model.platform_mass + payloads
-    _rollout_batch(
-        x0, s["Lr"], s["dLr"], Fff, s["pose"], s["const"], kp, kd, s["dt"], s["n_steps"],
-        s["sample_every"], s["hold_every"], s["n_fine"], s["n_sub"], kpar.B, kpar.P, kpar.legp[None], mpN, kpar.Ip[None], kpar.g,
-        lo, hi, s["A"], s["dnorm"], *_kernel_actuators(acts, flim, tau), s["delay"], noiseL, noisedL, SETTLING_BAND, centre, record, *rec, metrics,
+    machines = kpar._replace(legp=kpar.legp[None], mp=model.platform_mass + payloads, Ip=kpar.Ip[None])
+    K._rollout_batch(
+        x0, Fff, kp, kd, s["ref"], machines, s["plan"]._replace(record=bool(record)), _kernel_actuators(acts, flim, tau),
+        Noise(noiseL, noisedL), centre, rec, metrics,
     )  # fmt: skip
     if not start_ok.all():
-        bad = np.broadcast_to(~start_ok, (N,))
-        metrics[bad, _M_STATUS] = STATUS_NO_HOLD
-        metrics[bad, _M_T] = 0.0
+        K.mark_no_hold(metrics, np.broadcast_to(~start_ok, (N,)))
     return rec, metrics, n_rec
 
 
@@ -879,7 +420,7 @@ def _trajectory(rec, metrics, n, setup, record) -> Trajectory:
     m = metrics[n]
     dt, every = setup["dt"], setup["sample_every"]
     if record:
-        n_valid = int(round(m[_M_T] / dt)) // every + 1
+        n_valid = int(round(K.metrics_time(m) / dt)) // every + 1
         x, L, dL, F, U, Lr, dLr, pose = (r[n, :n_valid] for r in rec)
         t = np.arange(n_valid) * dt * every
     else:
@@ -888,7 +429,7 @@ def _trajectory(rec, metrics, n, setup, record) -> Trajectory:
         t = np.zeros(0)
     return Trajectory(
         t=t, q=x[:, :6], qd=x[:, 6:], L=L, dL=dL, L_ref=Lr, dL_ref=dLr, F=F, pose_ref=pose,
-        failure=_failure(m), metrics=_metrics_dict(m, setup["A"], setup["n_steps"] * setup["dt"]), F_cmd=U,
+        failure=K.metrics_failure(m), metrics=K.metrics_dict(m, setup["A"], setup["n_steps"] * setup["dt"]), F_cmd=U,
     )  # fmt: skip
 
 
@@ -951,87 +492,113 @@ def _cached_setup(model: StewartModel, mission: Mission, opts: SimOptions, cache
     return s, Fff
 
 
-class ClosedLoopRollout:
+class Rollout:
     """A rollout advanced interval by interval, with gains that may change between intervals.
 
     The numbers equal those of :func:`simulate` when the gains stay constant: the same kernel runs
     the same steps, and the state, the held command and the running metrics carry over between
     intervals. Options as for :func:`simulate`; ``start="hold"`` needs ``hold_gains`` (the Kp that
-    holds the start).
+    holds the start). ``running_cost`` (a :class:`~stewart_env.cost.RunningCost`) gives
+    :attr:`cost_so_far`; ``observe`` (an :class:`~stewart_env._kernel.ObsSpec`) and ``gain_box``
+    give :meth:`observation` and :meth:`step_action`, the gain-schedule env's step.
 
-    >>> r = ClosedLoopRollout(model, missions.leg_step(model, 0.1), t_end=1.0)
+    >>> r = Rollout(model, missions.leg_step(model, 0.1), t_end=1.0)
     >>> while not r.done:
-    ...     r.advance(kp, kd, 10)          # 10 steps of dt
+    ...     r.advance(10, kp, kd)          # 10 steps of dt with these gains
     >>> traj = r.result()
     """
 
     def __init__(
         self, model: StewartModel, mission: Mission, options: SimOptions | None = None, *, record: bool = False, hold_gains: Any = None,
-        setup_cache: dict | None = None, **kw: Any,
+        setup_cache: dict | None = None, running_cost: RunningCost | None = None, observe: ObsSpec | None = None,
+        gain_box: GainBox | None = None, **kw: Any,
     ):  # fmt: skip
         self.model = model
         self.options = opts = _options(options, kw)
-        s, self._Fff = _cached_setup(model, mission, opts, setup_cache)
-        self.setup = s
+        s, Fff = _cached_setup(model, mission, opts, setup_cache)
+        self._s = s
+        self._Fff = Fff
         self.record = bool(record)
+        self._running_cost = running_cost
+        self._obs_spec = observe
+        self._box_terms = gain_box._log_terms() if gain_box is not None else None
         n = s["n_steps"]
         n_rec = n // s["sample_every"] + 1 if record else 1
-        self._rec = [np.zeros((n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6, 6)]
-        self._acc = new_accumulator()
+        self._rec = Recording(*(np.zeros((n_rec, w)) for w in (12, 6, 6, 6, 6, 6, 6, 6)))
         self._last_kp: np.ndarray | None = None
+        self._kp: np.ndarray | None = None
+        self._kd: np.ndarray | None = None
         acts = _actuators(opts.actuator, None)
         if len(acts) != 1:
-            raise ValueError("ClosedLoopRollout takes one actuator")
-        self._flim, self._tau, lag = _actuator_arrays(acts)
-        self._ideal = acts[0].ideal
-        kp0 = None
+            raise ValueError("Rollout takes one actuator")
+        flim, tau, lag = _actuator_arrays(acts)
+        self._act = None if acts[0].ideal else ActuatorParams(float(flim[0]), float(tau[0]))
         if s["hold_start"]:
             if hold_gains is None:
                 raise ValueError("start='hold' needs hold_gains=kp (the stiffness that holds the start pose)")
             kp0 = _gains("hold_gains", hold_gains)[None]
         else:
             kp0 = np.zeros((1, 6))
-        x0, ok = _start_states(model, kp0, s, np.array([model.payload]), self._Fff[None], self._flim, lag)
-        self.x = x0[0].copy()
+        x0, ok = _start_states(model, kp0, s, np.array([model.payload]), Fff[None], flim, lag)
+        x = np.zeros(18)
+        x[: x0.shape[1]] = x0[0]
+        self._nx = x0.shape[1]
+        self._state = State(x, K.new_accumulator(), np.zeros(6), np.empty((n + 1, 6)), np.empty((n + 1, 6)), np.empty(n + 1))
         if not ok[0]:
-            self._acc[_A_STATUS] = STATUS_NO_HOLD
-        self._noiseL, self._noisedL = _noise(s, 1)
-        self._Fhold = np.zeros(6)
-        self._Lh = np.empty((n + 1, 6))
-        self._dLh = np.empty((n + 1, 6))
-        self._Ch = np.empty(n + 1)
-        self.L = np.empty(6)
-        self.dL = np.empty(6)
-        self.F = np.empty(6)
-        self.F_cmd = np.empty(6)
+            K.set_status(self._state.acc, STATUS_NO_HOLD)
+        noiseL, noisedL = _noise(s, 1)
+        self._noise = Noise(noiseL[0], noisedL[0])
+        self._legs = Legs(np.empty(6), np.empty(6), np.empty(6), np.empty(6))
         self.k = 0  # coarse steps done
         self._started = False
-        self._kargs_obs: tuple | None = None
-        # the kernel's arguments that do not change during the rollout, packed once
-        kpar = model.kernel_params()
-        lo, hi = model.stroke
-        self._kargs_mission = (s["Lr"], s["dLr"], self._Fff, s["pose"], s["const"])
-        self._kargs_machine = (
-            s["dt"], s["sample_every"], s["hold_every"], s["n_fine"], s["n_sub"], kpar.B, kpar.P, kpar.legp, kpar.mp, kpar.Ip, kpar.g,
-            lo, hi, s["A"], s["dnorm"], None if self._ideal else self._flim[0], self._tau[0], s["delay"], self._noiseL[0], self._noisedL[0],
-            self.record, *self._rec, self.L, self.dL, self.F, self.F_cmd,
+        self._machine = model.kernel_params()
+        self._plan = s["plan"]._replace(record=self.record)
+        self._rk = self._kernel()
+
+    def __getstate__(self) -> dict:
+        d = self.__dict__.copy()
+        d.pop("_rk", None)  # the compiled view of the same arrays, rebuilt on unpickling
+        return d
+
+    def __setstate__(self, d: dict) -> None:
+        self.__dict__.update(d)
+        self._rk = self._kernel()
+
+    def _kernel(self) -> K.RolloutKernel:
+        c0, span = self._box_terms if self._box_terms is not None else (np.zeros(12), np.zeros(12))
+        spec = self._obs_spec if self._obs_spec is not None else ObsSpec(1.0, 1.0, 1.0, 1.0)
+        return K.RolloutKernel(
+            self._state, self._legs, self._Fff, self._s["ref"], self._machine, self._plan, self._act, self._noise, self._rec,
+            np.ascontiguousarray(c0, float), np.ascontiguousarray(span, float), ObsSpec(*(float(v) for v in spec)),
         )  # fmt: skip
 
+    # ------------------------------------------------------------------ where it stands
     @property
     def n_steps(self) -> int:
-        return self.setup["n_steps"]
+        return self._s["n_steps"]
 
     @property
     def dt(self) -> float:
-        return self.setup["dt"]
+        return self._s["dt"]
 
     @property
     def t(self) -> float:
         return self.k * self.dt
 
     @property
+    def started(self) -> bool:
+        """Whether a first interval has run."""
+        return self._started
+
+    @property
+    def status(self) -> int:
+        """``STATUS_OK`` (0) while running well, else why it ended: ``STATUS_SINGULAR``,
+        ``STATUS_STROKE``, ``STATUS_DIVERGED`` or ``STATUS_NO_HOLD``."""
+        return K.acc_status(self._state.acc)
+
+    @property
     def failed(self) -> bool:
-        return int(self._acc[_A_STATUS]) != STATUS_OK
+        return self.status != STATUS_OK
 
     @property
     def done(self) -> bool:
@@ -1040,75 +607,275 @@ class ClosedLoopRollout:
     @property
     def iae(self) -> float:
         """Normalised IAE accumulated so far (sum over legs of int |e_i| / A dt)."""
-        return float(self._acc[_A_IAE])
+        return K.acc_iae(self._state.acc)
+
+    @property
+    def cost_so_far(self) -> float:
+        """The episode cost accumulated so far (the ``running_cost`` given at construction)."""
+        if self._running_cost is None:
+            raise ValueError("cost_so_far needs running_cost= (a stewart_env.cost.RunningCost) at construction")
+        return self._running_cost(K.acc_iae(self._state.acc))
 
     @property
     def step_size(self) -> float:
-        return self.setup["A"]
+        return self._s["A"]
+
+    @property
+    def legs(self) -> Legs:
+        """The legs at the last evaluated state: lengths ``L``, rates ``dL``, applied forces ``F``
+        and commanded forces ``U`` (views, updated in place by :meth:`advance`)."""
+        return self._legs
+
+    @property
+    def q(self) -> np.ndarray:
+        """The platform pose now (a copy)."""
+        return self._state.x[:6].copy()
 
     @property
     def leg_reference(self) -> tuple[np.ndarray, np.ndarray]:
         """``(L_ref, dL_ref)`` at the current time."""
-        j = 0 if self.setup["const"] else 2 * self.k
-        return self.setup["Lr"][j], self.setup["dLr"][j]
+        j = 0 if self._s["const"] else 2 * self.k
+        return self._s["Lr"][j], self._s["dLr"][j]
 
-    def advance(self, kp: Any, kd: Any, steps: int) -> None:
-        """Run ``steps`` steps of ``dt`` (fewer at the horizon) with gains ``kp``, ``kd``."""
+    # ------------------------------------------------------------------ running it
+    def set_gains(self, kp: Any, kd: Any) -> None:
+        """The gains of the following intervals (6 each, or scalars)."""
+        self._kp, self._kd = _gains("kp", kp), _gains("kd", kd)
+
+    def advance(self, k: int, kp: Any = None, kd: Any = None) -> None:
+        """Run ``k`` steps of ``dt`` (fewer at the horizon), with gains ``kp``, ``kd`` when given
+        (they then stay set), else those of :meth:`set_gains`."""
         if self.done:
             raise RuntimeError("the rollout is finished (horizon reached or failed)")
-        kp6, kd6 = _gains("kp", kp), _gains("kd", kd)
-        steps = int(steps)
+        if kp is not None or kd is not None:
+            if kp is None or kd is None:
+                raise ValueError("give both kp and kd, or neither (then the gains of set_gains)")
+            self.set_gains(kp, kd)
+        if self._kp is None:
+            raise ValueError("no gains: pass kp and kd, or call set_gains first")
+        steps = int(k)
         if steps < 1:
-            raise ValueError(f"steps must be >= 1, got {steps}")
-        self._advance_checked(kp6, kd6, steps)
+            raise ValueError(f"steps must be >= 1, got {k}")
+        self._run_interval(self._kp, self._kd, steps)
 
-    def _advance_checked(self, kp6: np.ndarray, kd6: np.ndarray, steps: int) -> None:
-        """:meth:`advance` for gains already checked (6 finite gains >= 0 each, ``steps >= 1``,
-        the rollout not done): the environments' hot path."""
-        s = self.setup
-        k_stop = min(self.k + steps, s["n_steps"])
-        _advance(
-            self.x, self._acc, self._Fhold, self._Lh, self._dLh, self._Ch, self.k, k_stop, self._started,
-            *self._kargs_mission, kp6, kd6, *self._kargs_machine,
-        )  # fmt: skip
+    def _run_interval(self, kp6: np.ndarray, kd6: np.ndarray, steps: int) -> None:
+        k_stop = min(self.k + steps, self.n_steps)
+        self.k = K.advance_rollout(self._rk, self.k, k_stop, self._started, kp6, kd6)
         self._started = True
         self._last_kp = kp6
-        self.k = k_stop if int(self._acc[_A_STATUS]) == STATUS_OK else int(round(self._acc[_A_T] / s["dt"]))
 
-    def _advance_observe(self, action: np.ndarray, steps: int, env_args: tuple) -> tuple[int, np.ndarray, np.ndarray]:
-        """The gain-schedule environment's step (:func:`_advance_observe`) on this rollout (not
-        done, ``steps >= 1``; ``env_args`` = ``(c0, span, obs, obs_scale, rate_time, obs_clip,
-        t_end)``, the same tuple every call): returns the action's flags (0; 1: clipped; 2: not
-        finite, nothing done) and the gains."""
-        if self._kargs_obs is None or self._kargs_obs[0] is not env_args:  # the fixed arguments, packed once
-            if self.record:
-                raise ValueError("_advance_observe does not record; use advance() on a recording rollout")
-            c0, span, obs, obs_scale, rate_time, obs_clip, t_end = env_args
-            refL, refdL, refF, refpose, const = self._kargs_mission
-            (dt, sample_every, hold_every, n_fine, n_sub, B, P, legp, mp, Ip, g, lo, hi, A, dnorm, flim, tau, delay, noiseL, noisedL,
-             _, rec, *_, L, dL, F, U) = self._kargs_machine  # fmt: skip
-            fl = np.array([obs_scale, rate_time, obs_clip, t_end, dt, mp, lo, hi, A, tau], dtype=np.float64)
-            it = np.array([const, sample_every, hold_every, n_fine, n_sub, delay], dtype=np.int64)
-            self._kargs_obs = (env_args, (c0, span, obs, fl, it, self.x, self._acc, self._Fhold, self._Lh, self._dLh, self._Ch,
-                                          refL, refdL, refF, refpose, B, P, legp, Ip, g, dnorm, flim, noiseL, noisedL, rec, L, dL, F, U))  # fmt: skip
+    def step_action(self, action: np.ndarray, k: int, out: np.ndarray | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+        """The gain-schedule step in one compiled call: map ``action`` (12 values, float32 or
+        float64; clipped to [-1, 1]) into the gains of ``gain_box``, run ``k`` steps (the rollout
+        not done, ``k >= 1``, not recording) and, given ``out``, write :meth:`observation` into
+        ``out[:13]``. Returns ``(flags, kp, kd)``: flags 0; 1 when the action was clipped; 2 when a
+        component is not finite (then nothing was done)."""
+        if self._box_terms is None:
+            raise ValueError("step_action needs gain_box= at construction")
+        if self.record:
+            raise ValueError("step_action does not record; use advance() on a recording rollout")
+        if self.done:
+            raise RuntimeError("the rollout is finished (horizon reached or failed)")
+        if out is not None and self._obs_spec is None:
+            raise ValueError("an observation needs observe= (an ObsSpec) at construction")
         kp, kd = np.empty(6), np.empty(6)
-        k_stop = min(self.k + steps, self.setup["n_steps"])
-        k, flags = _advance_observe(action, kp, kd, self.k, k_stop, self._started, *self._kargs_obs[1])
+        k_stop = min(self.k + int(k), self.n_steps)
+        k_new, flags = K.step_rollout(self._rk, action, kp, kd, self.k, k_stop, self._started, _NO_OBS if out is None else out)
         if flags != 2:
-            self.k = k
+            self.k = k_new
             self._started = True
             self._last_kp = kp
         return flags, kp, kd
 
+    def observation(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The leg errors, rate errors and elapsed time (13 values, :func:`observe_legs` with the
+        ``observe`` scales) at the current state, written into ``out[:13]`` (default a new array)."""
+        if self._obs_spec is None:
+            raise ValueError("observation needs observe= (an ObsSpec) at construction")
+        if out is None:
+            out = np.empty(13)
+        if not self._started:
+            raise RuntimeError("no state observed yet: run a first interval (the start's observation is observe_legs of the start)")
+        K._observe(self._legs.L, self._legs.dL, self.k, self._s["ref"], self.dt, self._obs_spec, out)
+        return out
+
     def result(self) -> Trajectory:
         """The :class:`Trajectory` of the rollout so far (metrics final once ``done``)."""
-        metrics = np.zeros((1, _N_METRICS))
-        if int(self._acc[_A_STATUS]) == STATUS_NO_HOLD:
-            metrics[0, _M_STATUS] = STATUS_NO_HOLD
-            return _trajectory([r[None] for r in self._rec], metrics, 0, self.setup, False)
+        metrics = np.zeros((1, K.N_METRICS))
+        if self.status == STATUS_NO_HOLD:
+            K.mark_no_hold(metrics, 0)
+            return _trajectory([r[None] for r in self._rec], metrics, 0, self._s, False)
         centre = np.full((1, 6), np.nan)
-        if self.setup["equilibrium_band"] and self._last_kp is not None:  # the gains that hold the end
-            centre = _band_centres(self.model, self._last_kp[None], self.setup, np.array([self.model.payload]), self._Fff[None])
-        _finalize(self._acc, self._Lh, self._Ch, self.k, self.dt, self.setup["A"], SETTLING_BAND, centre[0], metrics[0])
+        if self._s["equilibrium_band"] and self._last_kp is not None:  # the gains that hold the end
+            centre = _band_centres(self.model, self._last_kp[None], self._s, np.array([self.model.payload]), self._Fff[None])
+        st = self._state
+        K._finalize(st.acc, st.Lh, st.Ch, self.k, self.dt, self._s["A"], SETTLING_BAND, centre[0], metrics[0])
         rec = [r[None] for r in self._rec]
-        return _trajectory(rec, metrics, 0, self.setup, self.record)
+        return _trajectory(rec, metrics, 0, self._s, self.record)
+
+
+def observe_legs(L_ref: np.ndarray, dL_ref: np.ndarray, L: np.ndarray, dL: np.ndarray, tfrac: float, spec: ObsSpec, out: np.ndarray) -> np.ndarray:
+    """The gain-schedule observation's first 13 entries (into ``out[:13]``) for legs ``L``, ``dL``
+    against the reference ``L_ref``, ``dL_ref``, a fraction ``tfrac`` of the horizon in: the
+    compiled definition that :meth:`Rollout.observation` and :meth:`RolloutBatch.observation` use,
+    for the state before a rollout starts."""
+    K.observe_legs(np.asarray(L_ref, float), np.asarray(dL_ref, float), np.asarray(L, float), np.asarray(dL, float), float(tfrac), spec, out)
+    return out
+
+
+_NO_OBS = np.zeros(0, np.float32)
+
+
+class ClosedLoopRollout(Rollout):
+    """:class:`Rollout` with the earlier signature ``advance(kp, kd, steps)`` (kept for existing code)."""
+
+    def advance(self, kp: Any, kd: Any, steps: int) -> None:  # type: ignore[override]
+        super().advance(steps, kp, kd)
+
+
+class RolloutBatch:
+    """``n`` rollouts of one mission and plan held in shared arrays and advanced together, one
+    parallel kernel call per interval, with the same numbers as each :class:`Rollout` alone.
+
+    Each row runs a :class:`Rollout` built as usual (its own machine, payload, actuator, noise and
+    start: per-episode work) and handed to :meth:`load`, after which the rollout object looks at its
+    row (its :meth:`Rollout.result` stays valid). Every loaded rollout must share the template's
+    mission and plan (the kernel's :class:`~stewart_env._kernel.Reference` and ``Plan``).
+    """
+
+    def __init__(self, n: int, template: Rollout, *, running_cost: RunningCost | None = None, observe: ObsSpec | None = None):
+        if int(n) < 1:
+            raise ValueError(f"n must be >= 1, got {n!r}")
+        if template.record:
+            raise ValueError("a RolloutBatch does not record: build its rollouts with record=False")
+        self.n = N = int(n)
+        s = template._s
+        self._ref, self._plan = s["ref"], template._plan
+        self.n_steps, self.dt = s["n_steps"], s["dt"]
+        self._machine0 = template._machine
+        n1 = self.n_steps + 1
+        self._states = State(np.zeros((N, 18)), np.zeros((N, K.N_ACC)), np.zeros((N, 6)), np.zeros((N, n1, 6)), np.zeros((N, n1, 6)), np.zeros((N, n1)))
+        self._legs = Legs(*(np.zeros((N, 6)) for _ in range(4)))
+        self.k = np.zeros(N, np.int64)
+        self._cont = np.zeros(N, bool)
+        self.started = np.zeros(N, bool)
+        m = template._machine
+        self._machines = m._replace(legp=np.zeros((N,) + m.legp.shape), mp=np.zeros(N), Ip=np.zeros((N, 3, 3)))
+        self._flim = np.full(N, np.inf)
+        self._tau = np.zeros(N)
+        self._Fff = np.zeros((N,) + template._Fff.shape)
+        S = template._noise.L.shape[0]
+        self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
+        self._rollouts: list[Rollout | None] = [None] * N
+        self._kp_last = np.zeros((N, 6))
+        self._running_cost = running_cost
+        self._obs_spec = observe
+
+    # ------------------------------------------------------------------ rows
+    def load(self, i: int, rollout: Rollout) -> None:
+        """Row ``i`` runs ``rollout`` (not started) from now on; its arrays become views of the row."""
+        if rollout.started:
+            raise ValueError("load a rollout that has not started")
+        ref = rollout._s["ref"]
+        same = ref is self._ref or (
+            ref.const == self._ref.const and ref.A == self._ref.A and np.array_equal(ref.dnorm, self._ref.dnorm)
+            and np.array_equal(ref.L, self._ref.L) and np.array_equal(ref.dL, self._ref.dL) and np.array_equal(ref.pose, self._ref.pose)
+        )  # fmt: skip
+        if not same or rollout._plan != self._plan:
+            raise ValueError("every rollout of a RolloutBatch must share its template's mission and plan")
+        st, src = self._states, rollout._state
+        st.x[i] = src.x
+        st.acc[i] = src.acc
+        st.Fhold[i] = src.Fhold
+        rollout._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
+        rollout._legs = Legs(self._legs.L[i], self._legs.dL[i], self._legs.F[i], self._legs.U[i])
+        rollout._rk = rollout._kernel()  # on the row's arrays
+        m = rollout._machine
+        self._machines.legp[i], self._machines.mp[i], self._machines.Ip[i] = m.legp, m.mp, m.Ip
+        act = rollout._act
+        self._flim[i], self._tau[i] = (np.inf, 0.0) if act is None else (act.flim, act.tau)
+        self._Fff[i] = rollout._Fff
+        if self._noises.L.shape[1]:
+            self._noises.L[i], self._noises.dL[i] = rollout._noise.L, rollout._noise.dL
+        self.k[i] = 0
+        self._cont[i] = False
+        self.started[i] = False
+        self._rollouts[i] = rollout
+
+    def clear(self, i: int) -> None:
+        """Row ``i`` holds no rollout (until the next :meth:`load`)."""
+        self._rollouts[i] = None
+        self.started[i] = False
+        K.set_status(self._states.acc[i], STATUS_OK)
+
+    def rollout(self, i: int) -> Rollout | None:
+        """Row ``i``'s :class:`Rollout`, told where the batch has taken it."""
+        r = self._rollouts[i]
+        if r is not None:
+            r.k, r._started = int(self.k[i]), bool(self.started[i])
+            if r._started:
+                r._last_kp = self._kp_last[i].copy()
+        return r
+
+    # ------------------------------------------------------------------ where they stand (arrays over rows)
+    @property
+    def status(self) -> np.ndarray:
+        return K.acc_status(self._states.acc)
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.status != STATUS_OK
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.failed | (self.started & (self.k >= self.n_steps))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.k * self.dt
+
+    @property
+    def iae(self) -> np.ndarray:
+        return K.acc_iae(self._states.acc)
+
+    @property
+    def cost_so_far(self) -> np.ndarray:
+        if self._running_cost is None:
+            raise ValueError("cost_so_far needs running_cost= (a stewart_env.cost.RunningCost) at construction")
+        return self._running_cost(K.acc_iae(self._states.acc))
+
+    @property
+    def legs(self) -> Legs:
+        """Every row's legs at its last evaluated state ((N, 6) arrays)."""
+        return self._legs
+
+    # ------------------------------------------------------------------ running them
+    def advance(self, k: int, kp: np.ndarray, kd: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Run ``k`` steps (fewer at the horizon) on the loaded rows ``rows`` (default all) that are
+        not done, with gains ``kp[n]``, ``kd[n]`` (N, 6; checked by the caller: finite, >= 0).
+        Returns the rows that ran."""
+        rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
+        loaded = np.array([self._rollouts[i] is not None for i in rows.tolist()], bool)
+        if not loaded.all():
+            raise ValueError(f"rows {rows[~loaded].tolist()} hold no rollout (load one first)")
+        live = rows[~self.done[rows]]
+        if live.size:
+            K1 = np.minimum(self.k + int(k), self.n_steps)
+            ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
+            acts = None if ideal else ActuatorParams(self._flim, self._tau)
+            K._advance_many(
+                live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
+            )  # fmt: skip
+            failed = self.failed[live]
+            self.k[live] = np.where(failed, np.rint(K.acc_time(self._states.acc[live]) / self.dt).astype(np.int64), K1[live])
+            self._cont[live] = True
+            self.started[live] = True
+            self._kp_last[live] = kp[live]
+        return live
+
+    def observation(self, out: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """:meth:`Rollout.observation` of rows ``rows`` (started) into ``out[n, :13]``."""
+        if self._obs_spec is None:
+            raise ValueError("observation needs observe= (an ObsSpec) at construction")
+        K._observe_many(np.asarray(rows, np.int64), self._legs.L, self._legs.dL, self.k, self._ref, self.dt, self._obs_spec, out)
+        return out

@@ -5,7 +5,7 @@ import pytest
 from conftest import random_poses
 
 from stewart_env import missions, simulate, simulate_batch, step_cost
-from stewart_env._fast import closed_loop_rhs
+from stewart_env._fast import ActuatorParams, Legs, closed_loop_rhs, new_scratch
 from stewart_env.cost import failure_cost
 
 PAPER_KP = np.array([9.623, 8.055, 7.939, 6.487, 7.755, 3.323]) * 1e5
@@ -13,14 +13,14 @@ PAPER_KD = np.array([1.745, 2.461, 5.006, 3.452, 3.264, 1.203]) * 1e4
 
 
 def test_fast_kernel_equals_model_forward_dynamics(table1, rng):
-    B, P, legp, mp, Ip, g = table1.kernel_params()
-    M, h, w = np.empty((6, 6)), np.empty(6), np.empty((2, 3, 3))
+    machine = table1.kernel_params()
     xd, L, dL, F, U = np.empty(12), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    out = Legs(L, dL, F, U)
     kp, kd = rng.uniform(1e4, 1e6, 6), rng.uniform(1e3, 1e5, 6)
     for q in random_poses(table1, rng, 30):
         qd = rng.normal(0, 0.5, 6)
         Lr, dLr, Fff = table1.home_leg_lengths + rng.normal(0, 0.02, 6), rng.normal(0, 0.1, 6), rng.normal(0, 300, 6)
-        st = closed_loop_rhs(np.concatenate([q, qd]), Lr, dLr, Fff, kp, kd, F, False, B, P, legp, mp, Ip, g, M, h, w, xd, L, dL, F, np.inf, 0.0, U)
+        st = closed_loop_rhs(np.concatenate([q, qd]), Lr, dLr, Fff, kp, kd, F, False, machine, ActuatorParams(np.inf, 0.0), new_scratch(), xd, out)
         assert st == 0
         F_ref = kp * (Lr - table1.inverse_kinematics(q)) + kd * (dLr - table1.leg_velocities(q, qd)) + Fff
         np.testing.assert_allclose(F, F_ref, rtol=1e-12)

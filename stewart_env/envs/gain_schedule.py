@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..cost import RunningCost
 from ..gains import _gains_of_valid_action
-from ..simulator import _A_IAE, _A_STATUS, STATUS_OK, ClosedLoopRollout
+from ..simulator import ObsSpec, Rollout, observe_legs
 from .base import StewartTaskEnv, check_action
 
 __all__ = ["StewartGainScheduleEnv"]
@@ -84,8 +85,14 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         low = np.concatenate([np.full(12, -OBS_CLIP), [0.0], np.full(nf, -1.0)]).astype(np.float32)
         high = np.concatenate([np.full(12, OBS_CLIP), [1.0], np.full(nf, 1.0)]).astype(np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._rollout: ClosedLoopRollout | None = None
+        self._rollout: Rollout | None = None
         self._setup_cache: dict = {}  # the rollouts' references and feed-forward per episode task
+        self._task_specs()
+
+    def _task_specs(self) -> None:
+        """The episode task's running cost and observation scales, as the rollouts take them."""
+        self._running_cost = RunningCost.of(tracking=not self.task.is_step, scale=self.task.scale, w=self.task.time_weights)
+        self._obs_spec = ObsSpec(float(self.task.scale), float(self._rate_time), OBS_CLIP, float(self.task.t_end))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._reset_task(seed)
@@ -93,26 +100,25 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self._last_info = None
         self._cost_so_far = 0.0
         q0 = self.mission.start_pose(self.model)
-        self._L0 = self.model.inverse_kinematics(q0)
         self._q0 = q0
-        # the running cost's operands (task.running_cost, inlined on the hot path)
-        self._w1 = self.task.time_weights.w1
-        self._iae_div = 1.0 if self.task.is_step else self.task.scale
+        self._task_specs()
         obs = np.empty(self.observation_space.shape, np.float32)  # float64 values rounded once, as astype would
         obs[13:] = self.episode.features
         self._obs_buf = obs
-        # the compiled step's fixed arguments: the gain box's log terms and the observation's
-        self._step_args = (*self.task.gain_box._log_terms(), obs, self.task.scale, self._rate_time, OBS_CLIP, self.task.t_end)
-        self._write_obs()
+        Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
+        observe_legs(Lr[0], dLr[0], self.model.inverse_kinematics(q0), np.zeros(6), 0.0, self._obs_spec, obs)
         if self.render_mode == "human":
             self.render()
         return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
-    def _start_rollout(self, kp: np.ndarray) -> ClosedLoopRollout:
+    def _start_rollout(self, kp: np.ndarray) -> Rollout:
         kw = self._sim_kwargs()
         if kw.get("start") == "hold":
             kw["hold_gains"] = kp
-        return ClosedLoopRollout(self.model, self.mission, setup_cache=self._setup_cache, **kw)
+        return Rollout(
+            self.model, self.mission, setup_cache=self._setup_cache, running_cost=self._running_cost, observe=self._obs_spec,
+            gain_box=self.task.gain_box, **kw,
+        )  # fmt: skip
 
     def step(self, action: Any):
         if self._needs_reset:
@@ -124,24 +130,24 @@ class StewartGainScheduleEnv(StewartTaskEnv):
                 r = self._rollout = self._start_rollout(_gains_of_valid_action(a, self.task.gain_box)[0])
         else:
             a, clipped = action, None
-        if int(r._acc[_A_STATUS]) != STATUS_OK:  # a hold start without an equilibrium fails before the first step (a is checked)
+        if r.failed:  # a hold start without an equilibrium fails before the first step (a is checked)
             kp, kd = _gains_of_valid_action(a, self.task.gain_box)
         else:  # check, map, advance and observe in one compiled call
-            flags, kp, kd = r._advance_observe(a, self._steps_per_action, self._step_args)
+            flags, kp, kd = r.step_action(a, self._steps_per_action, self._obs_buf)
             if flags == 2:
                 check_action(action)  # raises, naming the component
             if clipped is None:
                 clipped = flags == 1
         k = r.k
-        info: dict[str, Any] = {"kp": kp, "kd": kd, "t": k * r.setup["dt"], "action_clipped": clipped, "failure": None}
-        failed = int(r._acc[_A_STATUS]) != STATUS_OK
-        if failed or k >= r.setup["n_steps"]:
+        info: dict[str, Any] = {"kp": kp, "kd": kd, "t": k * r.dt, "action_clipped": clipped, "failure": None}
+        failed = r.failed
+        if failed or k >= r.n_steps:
             info.update(self._episode_info(kp, kd, r.result(), clipped))
             self._last_info = info
             total = info["cost"]
             self._needs_reset = True
         else:
-            total = self._w1 * float(r._acc[_A_IAE]) / self._iae_div  # task.running_cost's arithmetic
+            total = r.cost_so_far
         reward = -(total - self._cost_so_far)
         self._cost_so_far = total
         if self.render_mode == "human":
@@ -152,24 +158,9 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         """The current observation (a copy)."""
         return self._obs_buf.copy()
 
-    def _write_obs(self) -> None:
-        """Leg errors, rate errors and elapsed time into the observation buffer (the task
-        features, constant in an episode, were written by reset)."""
-        r = self._rollout
-        A = self.task.scale
-        if r is None or not r._started:
-            Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
-            Lr, dLr, t, L, dL = Lr[0], dLr[0], 0.0, self._L0, np.zeros(6)
-        else:
-            (Lr, dLr), t, L, dL = r.leg_reference, r.t, r.L, r.dL
-        out = self._obs_buf
-        out[:6] = np.minimum(np.maximum((Lr - L) / A, -OBS_CLIP), OBS_CLIP)
-        out[6:12] = np.minimum(np.maximum((dLr - dL) * self._rate_time / A, -OBS_CLIP), OBS_CLIP)
-        out[12] = min(1.0, t / self.task.t_end)
-
     def _frame_state(self):
         r = self._rollout
         if r is None:
             return dict(q=self.mission.start_pose(self.model), F=None, title="start", lines=self._info_lines(None))
-        q, F = (r.x[:6].copy(), r.F.copy()) if r._started else (self._q0, None)
+        q, F = (r.q, r.legs.F.copy()) if r.started else (self._q0, None)
         return dict(q=q, F=F, title=f"t = {r.t:.2f} s", lines=self._info_lines(self._last_info))
