@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from . import _kernel as K
 from ._fast import ActuatorParams, Legs
 from ._kernel import STATUS_DIVERGED, STATUS_NO_HOLD, STATUS_OK, STATUS_SINGULAR, STATUS_STROKE, Noise, ObsSpec, Plan, Recording, Reference, State
@@ -24,7 +25,8 @@ from .gains import GainBox
 from .missions import Mission
 from .model import StewartModel
 
-__all__ = ["Trajectory", "SimOptions", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs", "simulate", "simulate_batch", "hold_equilibrium", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
+__all__ = ["Trajectory", "SimOptions", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs",
+           "STATUS_OK", "STATUS_SINGULAR", "STATUS_STROKE", "STATUS_DIVERGED", "STATUS_NO_HOLD", "simulate", "simulate_batch", "hold_equilibrium", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
 
 #: Default integration step (s). With the start-up refinement below, RK4 at 1 ms keeps leg
 #: lengths and platform position within 1e-7 m of a run at 1/8 of the step at the upper gain

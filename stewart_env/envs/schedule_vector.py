@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..gains import _gains_of_valid_action
 from ..simulator import RolloutBatch
-from .gain_schedule import OBS_CLIP, StewartGainScheduleEnv
+from .gain_schedule import StewartGainScheduleEnv
 from .vector import merge_infos, seed_list
 
 __all__ = ["StewartGainScheduleVectorEnv"]
