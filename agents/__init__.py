@@ -7,7 +7,7 @@ best cost so far and wall time). ``python -m agents <agent> --budget N --seed S 
 
 from .asktell import AskTellTuner, CallbackAskTell
 from .base import RunState, Tuner, TuneResult
-from .cli import make_tuner, run_agent
+from .run import make_tuner, run_agent
 from .registry import ENTRY_POINT_GROUP, TunerSpec, register
 
 __all__ = ["AGENTS", "AskTellTuner", "CallbackAskTell", "ENTRY_POINT_GROUP", "RunState", "Tuner", "TuneResult", "TunerSpec",

@@ -16,9 +16,9 @@ import os
 import sys
 from typing import Any
 
-from stewart_env.io import LockedError, atomic_json, atomic_write, dir_lock, json_safe, seed_arg
+from stewart_env.io import seed_arg
 
-from .base import TunerError
+from .run import EXIT_FAILED_RUN, RUN_FILES, _load_config, cli_call, load_config, make_tuner, run_agent  # noqa: F401 (re-exported)
 
 def __getattr__(name: str):
     if name == "AGENTS":  # every registered tuner, third-party entry points included
@@ -26,148 +26,6 @@ def __getattr__(name: str):
 
         return tuple(registry.names())
     raise AttributeError(name)
-
-
-def make_tuner(agent: str, config: dict | None = None):
-    """The tuner called ``agent`` (any name of :mod:`agents.registry`) with options ``config``."""
-    from . import registry
-
-    return registry.make(agent, config)
-
-
-def _load_config(path: str | None, agent: str) -> dict:
-    """Tuner options from a YAML, TOML or JSON file (for PPO: the path of an RL Zoo YAML).
-    Every error names the file."""
-    if path is None:
-        return {}
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"config file {path!r} does not exist")
-    from . import registry
-
-    if registry.get(agent).zoo_config:
-        return {"config_file": path}  # RL Zoo YAML, read (and checked) by the SB3 tuner
-    with open(path) as f:
-        text = f.read()
-    try:
-        if path.endswith((".yml", ".yaml")):
-            import yaml
-
-            try:
-                data = yaml.safe_load(text)
-            except yaml.YAMLError as e:
-                raise ValueError(f"not valid YAML: {e}") from None
-        elif path.endswith(".toml"):
-            try:
-                import tomllib
-            except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-                import tomli as tomllib
-            try:
-                data = tomllib.loads(text)
-            except tomllib.TOMLDecodeError as e:
-                raise ValueError(f"not valid TOML: {e}") from None
-        else:
-            try:
-                data = json.loads(text)
-            except json.JSONDecodeError as e:
-                raise ValueError(f"not valid JSON (use .yml/.yaml or .toml for those formats): {e}") from None
-    except ValueError as e:
-        raise ValueError(f"config {path}: {e}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"config {path}: must be a mapping of option names to values, got {type(data).__name__}")
-    return data.get(agent, data)
-
-
-#: the exit status of a run whose best episode failed (result and gains are written, with the failure)
-EXIT_FAILED_RUN = 5
-
-RUN_FILES = ("result.json", "checkpoint.pkl", "history.jsonl", "policy.zip")
-
-
-def run_agent(
-    agent: str,
-    budget: int,
-    seed: int,
-    out: str,
-    *,
-    resume: bool | None = False,
-    overwrite: bool = False,
-    config: dict | None = None,
-    env_kwargs: dict | None = None,
-    backend: str = "local",
-    address: str | None = None,
-    progress: bool = True,
-    stop_after: int | None = None,
-    tasks: list[dict] | None = None,
-    penalty=None,
-) -> dict:
-    """Run one (agent, seed) and write its files under ``out``; returns the result dict.
-
-    ``resume=True`` continues ``out/checkpoint.pkl`` (which must exist and match this run's
-    agent, seed, options and environment); ``False`` starts afresh and refuses a directory that
-    already holds a run unless ``overwrite``; ``None`` resumes when a checkpoint is there and
-    starts afresh otherwise (the harness). The directory is locked while the run writes to it.
-    ``progress`` shows a bar on a terminal and prints one line per iteration otherwise; ``tasks``
-    tunes on a set of tasks at once (:class:`~agents.evaluator.Evaluator`).
-    """
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise NotADirectoryError(f"output {out!r} is a file, not a directory")
-    tuner = make_tuner(agent, config)
-    ckpt = os.path.join(out, "checkpoint.pkl")
-    with dir_lock(out, "agent run"):
-        if resume is None:
-            resume = os.path.exists(ckpt)
-        elif not resume:
-            present = [f for f in RUN_FILES if os.path.exists(os.path.join(out, f))]
-            if present and not overwrite:
-                raise FileExistsError(f"{out} already holds a run ({', '.join(present)}); pass --resume to continue it or --overwrite to start again")
-            for f in present:
-                os.remove(os.path.join(out, f))
-        return _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks, penalty)
-
-
-def _run_locked(tuner, agent, budget, seed, out, ckpt, resume, env_kwargs, backend, address, progress, stop_after, tasks=None, penalty=None) -> dict:
-    hist_path = os.path.join(out, "history.jsonl")
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=budget, desc=f"{agent} seed {seed}", unit="ep")
-
-    def on_iteration(state) -> None:
-        lines = "".join(json.dumps(json_safe(h), allow_nan=False) + "\n" for h in state.history)
-        atomic_write(hist_path, lines.encode())
-        if bar is not None:
-            bar.n = min(state.episodes, budget)
-            bar.set_postfix(best=f"{state.best_cost:.4f}")
-            bar.refresh()
-        elif progress:  # no terminal: one line per generation / update
-            print(f"{agent} seed {seed}: {state.episodes}/{budget} episodes, best cost {state.best_cost:.6g}", file=sys.stderr, flush=True)
-
-    try:
-        res = tuner.run(
-            budget, seed, env_kwargs=env_kwargs, backend=backend, address=address, checkpoint=ckpt,
-            resume=resume, on_iteration=on_iteration, stop_after=stop_after, tasks=tasks, penalty=penalty,
-        )  # fmt: skip
-    except SystemExit as e:  # a tuner (or a library it calls) exiting is its failure, never a quiet exit 0
-        raise TunerError(f"{agent}: the tuner raised SystemExit({e.code!r}) during its run; no result was written") from None
-    finally:
-        if bar is not None:
-            bar.close()
-    data = res.to_json()
-    data["backend"] = backend
-    # why the delivered answer's best episode failed (None when it did not): a run must never hand
-    # out gains whose every rollout failed without saying so
-    data["failure"] = (data.get("extra", {}).get("best_info") or {}).get("failure")
-    # the history file ends as the result's history (a final step may add to it after the last iteration)
-    atomic_write(hist_path, "".join(json.dumps(json_safe(h), allow_nan=False) + "\n" for h in res.history).encode())
-    if stop_after is None:
-        atomic_json(os.path.join(out, "result.json"), data)
-        policy = getattr(tuner, "policy", None)
-        if policy is not None:  # SB3 appends .zip to a name without it
-            tmp = os.path.join(out, f"policy.tmp.{os.getpid()}.zip")
-            policy.save(tmp)
-            os.replace(tmp, os.path.join(out, "policy.zip"))
-    return data
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,20 +66,16 @@ def main(argv: list[str] | None = None) -> int:
         if "machine" in env_kwargs and env_kwargs["machine"] != a.machine:
             ap.error(f"--machine {a.machine!r} and --env-kwargs machine {env_kwargs['machine']!r} differ")
         env_kwargs["machine"] = os.path.abspath(a.machine) if os.path.isfile(a.machine) else a.machine
-    try:
-        data = run_agent(
-            a.agent, a.budget, a.seed, a.out, resume=a.resume, overwrite=a.overwrite, config=_load_config(a.config, a.agent),
+    out_ckpt = os.path.join(a.out, "checkpoint.pkl")
+    status, data = cli_call(
+        lambda: run_agent(
+            a.agent, a.budget, a.seed, a.out, resume=a.resume, overwrite=a.overwrite, config=load_config(a.config, a.agent),
             env_kwargs=env_kwargs, backend=a.backend, address=a.address, progress=not a.no_progress,
-        )  # fmt: skip
-    except (ValueError, TypeError, OSError, LockedError, TunerError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except ImportError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        print(f"interrupted: {a.agent} seed {a.seed} stopped; {os.path.join(a.out, 'checkpoint.pkl')} holds its last iteration (--resume continues it)", file=sys.stderr)
-        return 130
+        ),
+        interrupted=f"{a.agent} seed {a.seed} stopped; {out_ckpt} holds its last iteration (--resume continues it)",
+    )  # fmt: skip
+    if status:
+        return status
     print(f"{a.agent} seed {a.seed}: cost {data['cost']:.6f} after {data['episodes_used']} episodes "
           f"({data['wall_time_s']:.1f} s) -> {os.path.join(a.out, 'result.json')}")
     if data.get("failure"):

@@ -31,9 +31,8 @@ import os
 import sys
 import numpy as np
 
-from stewart_env.io import LockedError, atomic_json, atomic_savefig, atomic_write, seed_arg
+from stewart_env.io import atomic_json, atomic_savefig, atomic_write, seed_arg
 
-from .base import TunerError
 
 __all__ = ["tune", "robust_tasks", "write_report", "main"]
 
@@ -86,7 +85,7 @@ def tune(
     penalty of :class:`~agents.certificate.RequirementPenalty`; ``False`` only checks them)."""
     from stewart_env.machine import load_machine
 
-    from .cli import run_agent
+    from .run import run_agent
 
     if agent not in gain_tuners():
         raise ValueError(f"stewart-tune: agent must be a tuner that returns gains, one of {gain_tuners()}; got {agent!r}")
@@ -515,25 +514,20 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--budget must be >= 1, got {a.budget}")
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
-    from .cli import EXIT_FAILED_RUN, _load_config
+    from .run import EXIT_FAILED_RUN, cli_call, load_config
 
-    try:
+    def work():
         req = _load_requirements(a.requirements) if a.requirements else None
-        g = tune(
+        return tune(
             a.machine, agent=a.agent, budget=a.budget, seed=a.seed, out=a.out, robust=a.robust, resume=a.resume,
-            overwrite=a.overwrite, config=_load_config(a.config, a.agent), progress=not a.no_progress, figures=not a.no_figures,
+            overwrite=a.overwrite, config=load_config(a.config, a.agent), progress=not a.no_progress, figures=not a.no_figures,
             control_period=a.control_period, requirements=req, certificate=not a.no_certificate, preset=a.preset,
             penalise=not a.check_only,
         )  # fmt: skip
-    except (ValueError, TypeError, OSError, LockedError, TunerError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"interrupted: {os.path.join(a.out, 'run')} holds the last iteration (--resume continues it)", file=sys.stderr)
-        return 130
-    except ImportError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
+
+    status, g = cli_call(work, interrupted=f"{os.path.join(a.out, 'run')} holds the last iteration (--resume continues it)")
+    if status:
+        return status
     if g.get("failure"):
         print(f"error: {g['machine']}: the best rollout of {g['episodes_used']} episodes failed ({g['failure']}); "
               f"{os.path.join(a.out, 'gains.json')} and report.md record the failure; these gains are not fit for a controller", file=sys.stderr)
@@ -558,13 +552,13 @@ EXIT_REQUIREMENTS_FAILED = 6
 def _load_requirements(path: str):
     """A :class:`~stewart_env.requirements.Requirements` from a TOML file: its ``[requirements]``
     table, or its top-level keys; every error names the file."""
-    from stewart_env.machine import _parse
+    from stewart_env.files import loads_toml
     from stewart_env.requirements import Requirements
 
     if not os.path.isfile(path):
         raise FileNotFoundError(f"requirements file {path!r} does not exist")
     with open(path, "rb") as f:
-        d = _parse(f.read(), path)
+        d = loads_toml(f.read(), path)
     t = d.get("requirements", d)
     return Requirements.from_table(t, where=f"requirements file {path}" + (" [requirements]" if "requirements" in d else ""))
 

@@ -37,11 +37,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--workers must be >= 1, got {a.workers}")
     if a.budget is not None and a.budget < 1:
         ap.error(f"--budget must be >= 1, got {a.budget}")
-    from stewart_env.io import LockedError
+    from agents.run import cli_call
 
     from .harness import JobFailed, load_profile, run_profile
 
-    try:
+    def work():
         prof = load_profile(a.profile)
         if a.budget is not None:
             prof.budget = a.budget
@@ -52,19 +52,14 @@ def main(argv: list[str] | None = None) -> int:
             import os
 
             a.out = "results" if prof.name == "paper" else os.path.join("results", prof.name)
-        board = run_profile(
+        return run_profile(
             prof, a.out, backend=a.backend, address=a.address, workers=a.workers, progress=not a.no_progress,
             figures=not a.no_figures, rerun_stale=a.rerun_stale, overwrite=a.overwrite,
         )  # fmt: skip
-    except (ValueError, TypeError, OSError, LockedError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except ImportError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
-    except JobFailed as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 4
+
+    status, board = cli_call(work, exits={JobFailed: 4})
+    if status:
+        return status
     from .harness import leaderboard_markdown
 
     print(leaderboard_markdown(board).split("\n## ")[0])

@@ -17,6 +17,19 @@ OK = 0
 FAIL_SINGULAR = 1
 
 
+class KernelParams(NamedTuple):
+    """A :class:`StewartModel` as the compiled kernels take it (see :meth:`StewartModel.kernel_params`)."""
+
+    B: np.ndarray
+    P: np.ndarray
+    legp: np.ndarray
+    mp: float
+    Ip: np.ndarray
+    g: np.ndarray
+    lo: float  # the stroke: leg lengths outside [lo, hi] end a rollout
+    hi: float
+
+
 class ActuatorParams(NamedTuple):
     """A real actuator as the kernels take it: force limit ``flim`` (N, ``inf``: none) and force
     lag ``tau`` (s, 0: none). An ideal actuator is ``None`` (its own compiled specialisation).

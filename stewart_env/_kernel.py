@@ -25,10 +25,9 @@ from numba import njit, prange, types
 from numba.experimental import structref
 from numba.extending import overload
 
-from ._fast import OK, ActuatorParams, Legs, closed_loop_rhs, new_scratch
+from ._fast import OK, ActuatorParams, KernelParams, Legs, closed_loop_rhs, new_scratch
 from .cost import SETTLED_BEFORE
 from .gains import _map_action
-from .model import KernelParams
 
 STATUS_OK, STATUS_SINGULAR, STATUS_STROKE, STATUS_DIVERGED, STATUS_NO_HOLD = 0, 1, 2, 3, 4
 

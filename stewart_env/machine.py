@@ -42,13 +42,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from .actuators import Actuator, Sensor
+from .files import FORMAT, MachineFileError, check_format, dumps_toml, loads_toml, read_toml
 from .gains import TABLE1_BOX, GainBox
-from .model import StewartModel
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from .model import DENSITY_RANGE, JOINT_RADIUS_RANGE, MAX_LEG_LENGTH, MODEL_FIELDS, StewartModel, check_plausible, model_from_dict, model_to_dict
 
 __all__ = [
     "FORMAT",
@@ -62,10 +58,13 @@ __all__ = [
     "model_from_dict",
     "model_to_dict",
     "dumps_toml",
+    "check_plausible",
+    "MODEL_FIELDS",
+    "JOINT_RADIUS_RANGE",
+    "MAX_LEG_LENGTH",
+    "DENSITY_RANGE",
 ]
 
-FORMAT = 1
-MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(StewartModel))
 TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "controller", "task", "requirements")
 CONTROLLER_KEYS = ("control_period", "joint_names")
 GAIN_KEYS = ("kp_bounds", "kd_bounds")
@@ -77,10 +76,6 @@ STEP_FRACTION = 0.10
 CIRCLE_FRACTION = 0.01
 MAX_AMPLITUDE_FRACTION = 0.5
 MAX_PAYLOAD_RATIO = 2.5
-
-
-class MachineFileError(ValueError):
-    """A machine file or dict that cannot be read; the message names the file, key and value."""
 
 
 @dataclass(frozen=True)
@@ -139,9 +134,7 @@ class Machine:
         unknown = sorted(set(d) - set(TOP_KEYS))
         if unknown:
             raise MachineFileError(f"{where}: unknown key(s) {unknown}; valid top-level keys: {list(TOP_KEYS)}")
-        fmt = d.get("format")
-        if fmt != FORMAT:
-            raise MachineFileError(f"{where}: format must be {FORMAT}, got {fmt!r}" + (" (missing)" if fmt is None else ""))
+        check_format(d, where)
         for k in ("description", "source"):
             if k in d and not isinstance(d[k], str):
                 raise MachineFileError(f"{where}: {k} must be a string, got {d[k]!r}")
@@ -213,12 +206,7 @@ class Machine:
     def from_file(cls, path: str | os.PathLike) -> "Machine":
         """Read a machine file; every error names the file, the key and the bad value."""
         path = os.fspath(path)
-        try:
-            with open(path, "rb") as f:
-                text = f.read()
-        except OSError as e:
-            raise MachineFileError(f"machine file {path}: cannot read it ({e.strerror})") from None
-        m = cls.from_dict(_parse(text, path), where=f"machine file {path}")
+        m = cls.from_dict(read_toml(path), where=f"machine file {path}")
         return dataclasses.replace(m, path=os.path.abspath(path))
 
     def to_dict(self) -> dict[str, Any]:
@@ -298,80 +286,7 @@ def _table(d: Mapping[str, Any], name: str, keys: tuple[str, ...], where: str) -
     return dict(t)
 
 
-def _parse(text: bytes, path: str) -> dict:
-    try:
-        return tomllib.loads(text.decode())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise MachineFileError(f"machine file {path}: not valid TOML: {e}") from None
-
-
 # ---------------------------------------------------------------------------- the model table
-
-
-def model_from_dict(d: Mapping[str, Any], *, where: str = "machine") -> StewartModel:
-    """A :class:`StewartModel` from a dict whose keys are its field names; unknown keys are
-    refused with the valid ones, and a bad value is named with its key."""
-    if not isinstance(d, Mapping):
-        raise MachineFileError(f"{where}: expected a table of {list(MODEL_FIELDS)}, got {d!r}")
-    unknown = sorted(set(d) - set(MODEL_FIELDS))
-    if unknown:
-        raise MachineFileError(f"{where}: unknown key(s) {unknown}; valid keys: {list(MODEL_FIELDS)}")
-    missing = [k for k in ("name", "base_joints", "platform_joints") if k not in d]
-    if missing:
-        raise MachineFileError(f"{where}: missing key(s) {missing}")
-    if not isinstance(d["name"], str) or not d["name"].strip():
-        raise MachineFileError(f"{where}: name must be a non-empty string, got {d['name']!r}")
-    kw: dict[str, Any] = {}
-    for k, v in d.items():
-        if k == "name":
-            kw[k] = v
-            continue
-        if isinstance(v, str) or isinstance(v, bool) or _has_non_number(v):
-            raise MachineFileError(f"{where}: {k} must be numbers, got {v!r}")
-        if isinstance(v, list) and _ragged(v):
-            lens = [len(x) if isinstance(x, list) else 1 for x in v]
-            shape = {"base_joints": "(6, 3): six [x, y, z] rows", "platform_joints": "(6, 3): six [x, y, z] rows",
-                     "platform_inertia": "(3, 3) or (3,)"}.get(k, "a rectangular table")  # fmt: skip
-            raise MachineFileError(f"{where}: {k} must be {shape}, got rows of lengths {lens}: {v!r}")
-        kw[k] = tuple(v) if k == "stroke" and isinstance(v, list) else (np.asarray(v, float) if isinstance(v, list) else v)
-    try:
-        return StewartModel(**kw)
-    except (ValueError, TypeError) as e:
-        raise MachineFileError(f"{where}: {e}") from None
-
-
-def _ragged(v: list) -> bool:
-    """Whether a nested list is not rectangular (rows of different lengths, or lists beside numbers)."""
-    if not any(isinstance(x, list) for x in v):
-        return False
-    if not all(isinstance(x, list) for x in v) or len({len(x) for x in v}) > 1:
-        return True
-    return any(_ragged(x) for x in v)
-
-
-def _has_non_number(v: Any) -> bool:
-    if isinstance(v, list):
-        return any(_has_non_number(x) for x in v)
-    return isinstance(v, bool) or not isinstance(v, (int, float))
-
-
-def model_to_dict(model: StewartModel) -> dict[str, Any]:
-    """The ``[machine]`` table of ``model``: every field, as plain floats (exact round trip)."""
-    out: dict[str, Any] = {"name": model.name}
-    for k in MODEL_FIELDS:
-        if k == "name":
-            continue
-        v = getattr(model, k)
-        a = np.asarray(v, float)
-        if k in ("lower_mass", "upper_mass", "lower_com", "upper_com") and np.all(a == a.flat[0]):
-            out[k] = float(a.flat[0])
-        elif k in ("lower_inertia", "upper_inertia") and np.all(a == a[:1]):
-            out[k] = [float(x) for x in a[0]]
-        elif a.ndim == 0:
-            out[k] = float(a)
-        else:
-            out[k] = a.tolist()
-    return out
 
 
 # ---------------------------------------------------------------------------- rules
@@ -441,54 +356,6 @@ TIME_SCALE_FACTOR = 10.0
 #: must have a damping ratio of at least this much (see :func:`check_gain_box`).
 MAX_PERIOD_HORIZONS = 100.0
 MIN_DAMPING_RATIO = 1e-3
-
-
-#: The sizes of built hexapods, from a 1 cm micro-positioner to a 10 m motion base: the largest
-#: joint radius (m, base or platform) and the longest leg (m). A machine file outside them has its
-#: numbers in another unit (millimetres, most often) and is refused, naming the value.
-JOINT_RADIUS_RANGE = (2e-3, 10.0)
-MAX_LEG_LENGTH = 30.0
-#: The density implied by a body's mass and size (kg/m^3): the platform's mass over the volume
-#: ``pi r^3`` of a disc as thick as its joint radius ``r``, a leg's two bodies over the volume
-#: ``pi (L/10)^2 L`` of a cylinder a tenth as thick as its longest length ``L``. These volumes are
-#: larger than a real plate's or strut's, so the implied density underestimates the material's;
-#: the range admits anything from a hollow frame (Table I: 62 kg/m^3) to a solid steel block and
-#: refuses numbers in inconsistent units (kg with mm: 1e-6 of the real value; g with m: 1e3).
-DENSITY_RANGE = (0.1, 1e5)
-
-
-def check_plausible(model: StewartModel) -> None:
-    """Refuse sizes and densities no built hexapod has (see :data:`JOINT_RADIUS_RANGE`,
-    :data:`MAX_LEG_LENGTH`, :data:`DENSITY_RANGE`), naming the value and the likely unit mistake.
-    Machine files are checked (a file is where a length in millimetres happens);
-    :class:`StewartModel` itself takes any physical numbers (tests use a 1e9 kg platform)."""
-    size = float(max(np.linalg.norm(model.base_joints[:, :2], axis=1).max(), np.linalg.norm(model.platform_joints[:, :2], axis=1).max()))
-    r_lo, r_hi = JOINT_RADIUS_RANGE
-    unit = "machine files take metres and kilograms"
-    if size > r_hi:
-        raise ValueError(
-            f"the largest joint radius is {size:.6g} m, larger than any built hexapod (motion bases reach {r_hi:g} m): "
-            f"are the lengths in millimetres? ({unit}; {size:.6g} mm would be {size / 1e3:.6g} m)"
-        )
-    if size < r_lo:
-        raise ValueError(f"the largest joint radius is {size:.6g} m, smaller than any built hexapod (about {r_lo * 1e3:g} mm for a 1 cm micro-positioner): are the lengths in metres? ({unit})")
-    hi = model.stroke[1]
-    if hi > MAX_LEG_LENGTH:
-        raise ValueError(f"the longest leg is {hi:.6g} m (stroke max), longer than any built hexapod's ({MAX_LEG_LENGTH:g} m): are the lengths in millimetres? ({unit})")
-    d_lo, d_hi = DENSITY_RANGE
-    rp = float(np.linalg.norm(model.platform_joints[:, :2], axis=1).max())
-    leg = float(np.max(model.lower_mass + model.upper_mass))
-    checks = [
-        ("platform_mass", model.platform_mass, model.platform_mass / (math.pi * rp**3), f"a disc of radius {rp:.4g} m as thick as its radius"),
-        ("lower_mass + upper_mass", leg, leg / (math.pi * (0.1 * hi) ** 2 * hi), f"a {hi:.4g} m leg a tenth as thick"),
-    ]
-    for name, mass, rho, what in checks:
-        if not d_lo <= rho <= d_hi:
-            hint = "lengths in millimetres, or masses in tonnes?" if rho < d_lo else "masses in grams, or lengths in kilometres?"
-            raise ValueError(
-                f"{name} = {mass:.6g} kg in {what} implies a density of {rho:.3g} kg/m^3, outside what built machines have "
-                f"({d_lo:g} to {d_hi:g} kg/m^3 for this estimate): {hint} ({unit})"
-            )
 
 
 def check_task(model: StewartModel, task: MachineTask, similar: MachineTask | None = None) -> None:
@@ -613,47 +480,11 @@ def load_machine(spec: "str | os.PathLike | Machine | StewartModel | None" = Non
         raise ValueError(f"machine {s!r}: no such file, and not a shipped machine; shipped: {machine_names()}")
     key = ("shipped", s)
     if key not in _CACHE:
-        m = Machine.from_dict(_parse(res.read_bytes(), f"{s}.toml (shipped)"), where=f"machine file {s}.toml (shipped)")
+        m = Machine.from_dict(loads_toml(res.read_bytes(), f"{s}.toml (shipped)"), where=f"machine file {s}.toml (shipped)")
         if m.name != s:
             raise MachineFileError(f"shipped machine file {s}.toml names itself {m.name!r}")
         _CACHE[key] = m
     return _CACHE[key]
 
 
-# ---------------------------------------------------------------------------- TOML writing
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        if not math.isfinite(f):
-            raise ValueError(f"TOML machine files hold finite numbers only, got {f!r}")
-        return repr(f)  # shortest repr: reads back to the same double
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    if isinstance(v, (list, tuple, np.ndarray)):
-        items = [_toml_value(x) for x in v]
-        if items and isinstance(v[0], (list, tuple, np.ndarray)):
-            return "[\n    " + ",\n    ".join(items) + ",\n]"
-        return "[" + ", ".join(items) + "]"
-    raise ValueError(f"cannot write {v!r} to TOML")
-
-
-def dumps_toml(d: Mapping[str, Any]) -> str:
-    """TOML text of a machine file's dict: top-level scalars, then one table per dict value.
-    Floats are written with ``repr``, so reading them back gives the same numbers."""
-    lines = []
-    for k, v in d.items():
-        if not isinstance(v, Mapping):
-            lines.append(f"{k} = {_toml_value(v)}")
-    for k, v in d.items():
-        if isinstance(v, Mapping):
-            lines.append("")
-            lines.append(f"[{k}]")
-            for kk, vv in v.items():
-                lines.append(f"{kk} = {_toml_value(vv)}")
-    return "\n".join(lines) + "\n"
+_parse = loads_toml  # the earlier name (benchmarks/fuzz.py, agents/tune.py)

@@ -390,7 +390,7 @@ def test_the_kernel_cache_is_keyed_by_every_numba_module_found_in_the_source(tmp
     from stewart_env import _jit
 
     files = set(_jit.kernel_files())
-    assert {"gains.py", "simulator.py", "_batch.py", "_fast.py", "dynamics.py", "kinematics.py", "_linalg.py"} <= files
+    assert {"gains.py", "_kernel.py", "_batch.py", "_fast.py", "dynamics.py", "kinematics.py", "_linalg.py"} <= files
     assert "cost.py" not in files and "machine.py" not in files
     pkg = tmp_path / "pkg"
     shutil.copytree(Path(_jit.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))

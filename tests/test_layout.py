@@ -1,0 +1,201 @@
+"""The code's layout rules (docs/layout.md): no import circle, the kernel's slots private to one
+module, short kernel signatures, and the rollout API that the envs use."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import agents
+import evaluation
+import stewart_env
+from stewart_env import PAPER_GAINS, missions, simulate
+from stewart_env.cost import RunningCost, running_cost
+from stewart_env.simulator import STATUS_OK, STATUS_STROKE, ObsSpec, Rollout, RolloutBatch, observe_legs
+
+PACKAGES = {p.__name__: Path(p.__file__).parent for p in (stewart_env, agents, evaluation)}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for pkg, root in PACKAGES.items():
+        for path in root.rglob("*.py"):
+            rel = path.relative_to(root).with_suffix("")
+            parts = [pkg, *rel.parts]
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = path
+    return out
+
+
+def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """Every module of the three packages that ``name`` imports, at the top or inside a function."""
+    tree = ast.parse(path.read_text())
+    is_pkg = path.name == "__init__.py"
+    base = name.split(".") if is_pkg else name.split(".")[:-1]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                root = base[: len(base) - node.level + 1]
+                mod = ".".join(root + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        else:
+            continue
+        for t in targets:
+            while t and t not in modules:
+                t = t.rpartition(".")[0]
+            if t and t != name:
+                found.add(t)
+    return found
+
+
+def test_no_import_circle():
+    """Module A imports B (at the top or lazily in a function) and B imports A, directly or
+    through others: a circle. Package ``__init__`` files that re-export their own modules are
+    the packages' front doors and are left out of the graph."""
+    mods = _modules()
+    graph = {m: {t for t in _imports(m, p, mods) if t not in PACKAGES} for m, p in mods.items() if m not in PACKAGES}
+    colour: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m):
+        colour[m] = 1
+        stack.append(m)
+        for t in sorted(graph.get(m, ())):
+            if colour.get(t) == 1:
+                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(t):] + [t]))
+            if t in graph and colour.get(t) is None:
+                visit(t)
+        stack.pop()
+        colour[m] = 2
+
+    for m in sorted(graph):
+        if colour.get(m) is None:
+            visit(m)
+
+
+def test_kernel_slots_and_rollout_internals_stay_in_the_simulator():
+    slot = re.compile(r"\b_[AM]_[A-Z]+\b")
+    private = re.compile(r"\b(?:r|rollout|probe|self\._rollout|env\._rollout)\._(?:acc|state|legs|rk|Fff|s|noise|machine|plan|act|rec)\b")
+    owners = {"stewart_env._kernel", "stewart_env.simulator"}
+    for name, path in _modules().items():
+        if name in owners:
+            continue
+        text = path.read_text()
+        assert not slot.search(text), f"{path} uses a kernel slot {slot.search(text).group()}"
+        assert not private.search(text), f"{path} touches a rollout's private state: {private.search(text).group()}"
+
+
+def test_no_kernel_function_takes_more_than_16_parameters():
+    from numba.core.registry import CPUDispatcher
+
+    seen = 0
+    for name, path in _modules().items():
+        if not name.startswith("stewart_env"):
+            continue
+        mod = __import__(name, fromlist=["_"])
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == name:
+                n = len(inspect.signature(obj.py_func).parameters)
+                seen += 1
+                assert n <= 16, f"{name}.{obj.py_func.__name__} takes {n} parameters"
+    assert seen >= 20  # the kernels were found
+
+
+# ---------------------------------------------------------------------------- the rollout API
+def _spec(table1):
+    return ObsSpec(0.1, 0.1, 5.0, 1.0)
+
+
+def test_rollout_in_intervals_equals_simulate_and_reports_through_its_api(table1):
+    kp, kd = PAPER_GAINS
+    mis = missions.leg_step(table1, 0.1)
+    rc = RunningCost.of(tracking=False, scale=0.1)
+    r = Rollout(table1, mis, t_end=0.5, running_cost=rc, observe=_spec(table1))
+    r.set_gains(kp, kd)
+    while not r.done:
+        r.advance(7)
+        assert r.status == STATUS_OK
+        assert r.cost_so_far == running_cost(r.iae, tracking=False, scale=0.1)
+        obs = r.observation()
+        Lr, dLr = r.leg_reference
+        expect = observe_legs(Lr, dLr, r.legs.L, r.legs.dL, min(1.0, r.t / 1.0), _spec(table1), np.empty(13))
+        np.testing.assert_array_equal(obs, expect)
+    one = simulate(table1, kp, kd, mis, t_end=0.5, record=False)
+    assert r.result().metrics == pytest.approx(one.metrics, nan_ok=True, rel=0, abs=0)
+
+
+def test_rollout_batch_rows_equal_separate_rollouts(table1, rng):
+    """Rows with their own gains (changed every interval), payloads and actuators, one of them
+    failing on the way, give exactly the numbers of separate rollouts."""
+    mis = missions.leg_step(table1, 0.1)
+    acts = [None, {"force_limit": 4400.0, "time_constant": 0.0064}, {"force_limit": 3000.0}, None]
+    models = [table1, table1.replace(payload=100.0), table1, table1.replace(payload=30.0)]
+    kw = dict(t_end=0.3, control_period=0.001)
+
+    def make(i):
+        return Rollout(models[i], mis, actuator=acts[i], running_cost=RunningCost(1.0), observe=_spec(table1), **kw)
+
+    batch = RolloutBatch(4, make(0), running_cost=RunningCost(1.0), observe=_spec(table1))
+    loners = [make(i) for i in range(4)]
+    for i in range(4):
+        batch.load(i, make(i))
+    obs = np.zeros((4, 13))
+    step = 0
+    while not batch.done.all():
+        kp = 10 ** rng.uniform(4, 6, (4, 6))
+        kd = 10 ** rng.uniform(3, 5, (4, 6))
+        kp[3] = 1e4 if step == 3 else kp[3]  # row 3: soft gains for a while
+        live = batch.advance(10, kp, kd)
+        batch.observation(obs, live)
+        for i in live.tolist():
+            loners[i].advance(10, kp[i], kd[i])
+            assert batch.status[i] == loners[i].status
+            assert batch.cost_so_far[i] == loners[i].cost_so_far
+            np.testing.assert_array_equal(obs[i], loners[i].observation())
+            np.testing.assert_array_equal(batch.legs.F[i], loners[i].legs.F)
+        step += 1
+    for i in range(4):
+        a, b = batch.rollout(i).result(), loners[i].result()
+        assert a.failure == b.failure
+        assert a.metrics == pytest.approx(b.metrics, nan_ok=True, rel=0, abs=0)
+
+
+def test_rollout_api_refuses_misuse(table1):
+    mis = missions.leg_step(table1, 0.1)
+    r = Rollout(table1, mis, t_end=0.1)
+    with pytest.raises(ValueError, match="no gains"):
+        r.advance(5)
+    with pytest.raises(ValueError, match="both kp and kd"):
+        r.advance(5, kp=1e5)
+    with pytest.raises(ValueError, match="running_cost"):
+        r.cost_so_far
+    with pytest.raises(ValueError, match="gain_box"):
+        r.step_action(np.zeros(12), 5)
+    batch = RolloutBatch(2, r)
+    with pytest.raises(ValueError, match="hold no rollout"):
+        batch.advance(5, np.full((2, 6), 1e5), np.full((2, 6), 1e4))
+    other = Rollout(table1, missions.leg_step(table1, 0.05), t_end=0.1)
+    with pytest.raises(ValueError, match="share its template's mission"):
+        batch.load(0, other)
+    r.advance(5, 1e5, 1e4)
+    with pytest.raises(ValueError, match="has not started"):
+        batch.load(0, r)
+
+
+def test_rollout_status_names_a_stroke_failure(table1):
+    r = Rollout(table1, missions.leg_step(table1, 0.1), t_end=1.0)
+    while not r.done:
+        r.advance(10, 1e3, 1e2)  # far too soft: the platform sags out of the stroke
+    assert r.status == STATUS_STROKE and r.failed
+    assert r.result().failure.startswith("stroke")
