@@ -24,16 +24,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stewart_env.gains import action_to_gains
+from stewart_env.gains import action_to_gains, gains_to_action
 
 from .base import RunState, Tuner
+from .policy import Policy, register_policy
 from .evaluator import _freeze, _py
 
 __all__ = ["ARS", "LinearPolicy"]
 
 
-class LinearPolicy:
+@register_policy
+class LinearPolicy(Policy):
     """``a = clip(M [(x - mean) / std; 1], -1, 1)``; ``predict`` has SB3's signature."""
+
+    kind = "linear"
 
     def __init__(self, M, mean, std):
         self.M = np.asarray(M, float)
@@ -46,10 +50,10 @@ class LinearPolicy:
         x = (np.asarray(obs, float) - self.mean) / self.std
         return np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        return np.clip(self.features(obs) @ self.M.T, -1.0, 1.0).astype(np.float32), None
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip(self.features(obs) @ self.M.T, -1.0, 1.0).astype(np.float32)
 
-    def to_dict(self) -> dict:
+    def params(self) -> dict:
         return {"M": self.M.tolist(), "mean": self.mean.tolist(), "std": self.std.tolist()}
 
 
@@ -184,7 +188,7 @@ class ARS(Tuner):
 
     def snapshot(self, state: RunState, evaluator) -> dict | None:
         st = state.algo
-        return None if st.M.size == 0 else {self.policy_key: self._policy(st, st.M).to_dict()}
+        return None if st.M.size == 0 else {self.policy_key: self._policy(st, st.M).params()}
 
     def finalize(self, state: RunState, evaluator, budget: int) -> None:
         st = state.algo
@@ -196,7 +200,7 @@ class ARS(Tuner):
         state.episodes = evaluator.episodes
         state.best_cost, state.best_info = float(-ret[0]), info
         kp, kd = np.asarray(info["kp"], float), np.asarray(info["kd"], float)
-        state.best_action = np.concatenate([kp, kd])  # replaced by the policy's mean gains in result()
+        state.best_action = gains_to_action(kp, kd, evaluator.gain_box).astype(float)  # an action, as in every tuner (the result reports the policy's mean gains)
         state.history.append({"episodes": state.episodes, "best_cost": state.best_cost, "wall_time_s": state.wall_time_s})
         self.final_policy = pol
 
@@ -209,7 +213,7 @@ class ARS(Tuner):
             agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,
             kp=g[:6].tolist(), kd=g[6:].tolist(), cost=float(state.best_cost), wall_time_s=float(state.wall_time_s),
             sim_time_s=float(state.sim_time_s), history=list(state.history), env_id=self.env_id, env_kwargs=evaluator.env_kwargs,
-            config=dict(self.config), extra={"best_info": state.best_info, self.policy_key: pol.to_dict(), "iterations": state.algo.iterations,
+            config=dict(self.config), extra={"best_info": state.best_info, self.policy_key: pol.params(), "iterations": state.algo.iterations,
                                              "anytime": {str(k): v for k, v in sorted(getattr(state, "anytime", {}).items())}},
         )  # fmt: skip
 

@@ -45,9 +45,16 @@ class TuneResult:
     extra: dict = field(default_factory=dict)
     #: wall time spent simulating; ``wall_time_s - sim_time_s`` is the tuner's overhead
     sim_time_s: float = 0.0
+    #: what the run delivers, as plain data: fixed gains or a policy (:mod:`agents.policy`);
+    #: None: derived from the fields above by :func:`agents.policy.artifact_of`
+    artifact: dict | None = None
 
     def to_json(self) -> dict:
-        return asdict(self)
+        from .policy import artifact_of
+
+        d = asdict(self)
+        d["artifact"] = artifact_of(d)
+        return d
 
 
 @dataclass

@@ -44,6 +44,7 @@ import numpy as np
 
 from .ars import ARS, _ARSState, _Stats
 from .base import RunState
+from .policy import Policy, register_policy
 from .cmaes import CMAAskTell, cma_ask_tell
 from .evaluator import Evaluator, _freeze
 
@@ -53,10 +54,13 @@ __all__ = ["ResidualARS", "ResidualSchedule", "FEATURES"]
 FEATURES = ("|e|", "|r|", "e^2", "r^2", "|e r|")
 
 
-class ResidualSchedule:
+@register_policy
+class ResidualSchedule(Policy):
     """A gain schedule around fixed gains (module docstring): ``base_action`` (12) and ``W``
     (2, 5) weights of :data:`FEATURES` for the Kp and Kd actions; ``predict`` has SB3's signature
     and takes one observation or a batch."""
+
+    kind = "residual_schedule"
 
     def __init__(self, base_action, W):
         self.base_action = np.asarray(base_action, float)
@@ -74,10 +78,10 @@ class ResidualSchedule:
         s = phi @ self.W.T  # (..., 6, 2): Kp and Kd shifts per leg
         return np.concatenate([s[..., 0], s[..., 1]], axis=-1)
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        return np.clip(self.base_action + self.residual(obs), -1.0, 1.0).astype(np.float32), None
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip(self.base_action + self.residual(obs), -1.0, 1.0).astype(np.float32)
 
-    def to_dict(self) -> dict:
+    def params(self) -> dict:
         return {"base_action": self.base_action.tolist(), "W": self.W.tolist()}
 
 
@@ -173,10 +177,10 @@ class ResidualARS(ARS):
     def snapshot(self, state: RunState, evaluator) -> dict | None:
         st: _ResidualState = state.algo
         if st.base_action is not None:
-            return {self.policy_key: self._policy(st, st.M if st.M.size else np.zeros((2, len(FEATURES)))).to_dict()}
+            return {self.policy_key: self._policy(st, st.M if st.M.size else np.zeros((2, len(FEATURES)))).params()}
         if state.best_action is None:
             return None
-        return {self.policy_key: ResidualSchedule(state.best_action, np.zeros((2, len(FEATURES)))).to_dict()}  # the fixed-gain stage
+        return {self.policy_key: ResidualSchedule(state.best_action, np.zeros((2, len(FEATURES)))).params()}  # the fixed-gain stage
 
     def finalize(self, state: RunState, evaluator, budget: int) -> None:
         st: _ResidualState = state.algo

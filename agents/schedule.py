@@ -23,6 +23,7 @@ from stewart_env.gains import action_to_gains, gains_to_action
 from .asktell import AskTellTuner
 from .base import RunState, TuneResult, _anytime
 from .cmaes import CMAAskTell, cma_options
+from .policy import Policy, register_policy
 
 __all__ = ["PhaseSchedule", "CMAESSchedule", "cma_schedule_ask_tell", "phase_index"]
 
@@ -32,9 +33,12 @@ def phase_index(t_frac: float, phases: int) -> int:
     return min(phases - 1, int(math.floor(t_frac * phases + 1e-9)))
 
 
-class PhaseSchedule:
+@register_policy
+class PhaseSchedule(Policy):
     """A policy for StewartGainSchedule-v1: the action of the phase that the elapsed fraction of
     the horizon (observation entry 12) falls in; ``predict`` has SB3's signature."""
+
+    kind = "phase_schedule"
 
     def __init__(self, actions: Any):
         a = np.asarray(actions, dtype=np.float32)
@@ -46,8 +50,11 @@ class PhaseSchedule:
     def phases(self) -> int:
         return self.actions.shape[0]
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        return self.actions[phase_index(float(obs[12]), self.phases)].copy(), None
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.actions[phase_index(float(obs[12]), self.phases)].copy()
+
+    def params(self) -> dict:
+        return {"actions": self.actions.tolist()}
 
 
 def cma_schedule_ask_tell(seed: int, phases: int = 3, sigma0: float = 0.5, x0=None, popsize: int | None = None, tolfun: float = 1e-11) -> CMAAskTell:

@@ -11,7 +11,6 @@ interrupted leaderboard resumes where it stopped, and the same profile gives the
 from __future__ import annotations
 
 import importlib.resources
-import copy
 import json
 import os
 import platform
@@ -167,107 +166,48 @@ def load_profile(name_or_path: str) -> Profile:
 # ---------------------------------------------------------------------------- one job
 
 
-def _gain_action(result: dict) -> np.ndarray:
-    from stewart_env.gains import gains_to_action
-
-    from stewart_env.envs.task import gain_box_for
-
-    best = (result.get("extra") or {}).get("best_action")
-    if best is not None and len(best) == 12:
-        return np.asarray(best, dtype=np.float32)
-    return gains_to_action(result["kp"], result["kd"], gain_box_for(result.get("env_kwargs") or {}))
-
-
-def schedule_policy(result: dict, run_dir: str):
-    """The gain-schedule policy an entry returned (an SB3 policy in ``policy.zip`` of the class
-    ``extra["sb3_algo"]``, PPO by default; a time-indexed schedule in ``extra["schedule"]``; a
-    linear policy in ``extra["linear_policy"]``; a residual schedule in
-    ``extra["residual_schedule"]``), or None for an entry that returned gains."""
-    extra = result.get("extra") or {}
-    if extra.get("schedule") is not None:
-        from agents.schedule import PhaseSchedule
-
-        return PhaseSchedule(extra["schedule"])
-    if extra.get("linear_policy") is not None:
-        from agents.ars import LinearPolicy
-
-        return LinearPolicy(**extra["linear_policy"])
-    if extra.get("residual_schedule") is not None:
-        from agents.residual import ResidualSchedule
-
-        return ResidualSchedule(**extra["residual_schedule"])
-    if result.get("env_id", "").startswith("StewartGainSchedule") and os.path.exists(os.path.join(run_dir, "policy.zip")):
-        import stable_baselines3
-
-        return getattr(stable_baselines3, extra.get("sb3_algo", "PPO")).load(os.path.join(run_dir, "policy.zip"), device="cpu")
-    return None
-
-
 def score_entry(result: dict, run_dir: str, suite: str = "paper", policy=None) -> dict[str, dict]:
     """Score a tuned entry on every mission of ``suite``: ``{mission: {metric: value, "failure": ...}}``.
 
-    Mission ``j`` resets with seed ``j`` (its payload, randomised machine and sensor noise are
-    then the same for every entry). ``policy`` (anything with SB3's ``predict``) overrides the
-    policy the result names."""
+    What the entry delivered is its artifact (:func:`agents.policy.artifact_of`): fixed gains,
+    scored by StewartPD-v1, or a policy, run on StewartGainSchedule-v1. Mission ``j`` resets with
+    seed ``j`` (its payload, randomised machine and sensor noise are then the same for every
+    entry). ``policy`` (an artifact's :class:`~agents.policy.Gains` or policy, or anything with
+    SB3's ``predict``) overrides what the result delivers."""
+    from agents.policy import Gains, artifact_of, load_artifact
     from stewart_env import StewartGainScheduleEnv, StewartPDEnv
 
     out: dict[str, dict] = {}
     # the training task's objective (and circle start) apply to every mission of the suite
     common = {k: v for k, v in (result.get("env_kwargs") or {}).items() if k in SHARED_TASK_KEYS}
     missions = suite_for(suite, (result.get("env_kwargs") or {}).get("machine"))
-    policy = schedule_policy(result, run_dir) if policy is None else policy
-    if policy is not None:
+    delivered = load_artifact(artifact_of(result, run_dir), run_dir) if policy is None else policy
+    if not isinstance(delivered, Gains):
         ci = (result.get("env_kwargs") or {}).get("control_interval")
         for j, (name, _, kw) in enumerate(missions):
             env = StewartGainScheduleEnv(control_interval=ci, **common, **kw)
             obs, _ = env.reset(seed=j)
             while True:
-                a, _ = policy.predict(obs, deterministic=True)
+                a, _ = delivered.predict(obs, deterministic=True)
                 obs, _, term, trunc, info = env.step(a)
                 if term or trunc:
                     break
             out[name] = {m: float(info[m]) for m in METRICS} | {"failure": info["failure"]}
         return out
-    action = _gain_action(result)
     for j, (name, _, kw) in enumerate(missions):
         env = StewartPDEnv(**common, **kw)
         env.reset(seed=j)
-        _, _, _, _, info = env.step(action)
+        _, _, _, _, info = env.step(delivered.action)
         out[name] = {m: float(info[m]) for m in METRICS} | {"failure": info["failure"]}
     return out
 
 
 def anytime_scores(result: dict, run_dir: str, suite: str = "paper") -> dict[str, dict]:
-    """Scores on ``suite`` of what the run would have delivered at each budget of
-    ``agents.base.ANYTIME_BUDGETS`` below its own (``{budget: {mission: metrics}}``): the best
-    gains or schedule found by then, or the policy as it was then."""
-    extra = result.get("extra") or {}
-    out: dict[str, dict] = {}
-    for mark, snap in (extra.get("anytime") or {}).items():
-        if int(mark) >= int(result["budget"]):
-            continue  # the final scores are the anytime scores at the run's own budget
-        r = copy.deepcopy(result)
-        ex = r["extra"]
-        policy = None
-        if "policy_state" in snap:
-            import base64
-            import io
+    """Scores on ``suite`` of what the run would have delivered at each budget of the board's
+    anytime budgets below its own (``{budget: {mission: metrics}}``, :func:`agents.policy.anytime_artifacts`)."""
+    from agents.policy import anytime_artifacts, load_artifact
 
-            import torch
-
-            policy = schedule_policy(result, run_dir)
-            policy.policy.load_state_dict(torch.load(io.BytesIO(base64.b64decode(snap["policy_state"])), weights_only=True))
-        elif "linear_policy" in snap or "residual_schedule" in snap:
-            key = "linear_policy" if "linear_policy" in snap else "residual_schedule"
-            ex[key] = snap[key]
-        elif "action" in snap:
-            a = np.asarray(snap["action"], float)
-            if ex.get("schedule") is not None:
-                ex["schedule"] = a.reshape(-1, 12).tolist()
-            else:
-                ex["best_action"] = a.tolist()
-        out[str(mark)] = score_entry(r, run_dir, suite, policy=policy)
-    return out
+    return {mark: score_entry(result, run_dir, suite, policy=load_artifact(art, run_dir)) for mark, art in anytime_artifacts(result, run_dir).items()}
 
 
 def _exit_with_parent(parent: int) -> None:

@@ -199,3 +199,44 @@ def test_rollout_status_names_a_stroke_failure(table1):
         r.advance(10, 1e3, 1e2)  # far too soft: the platform sags out of the stroke
     assert r.status == STATUS_STROKE and r.failed
     assert r.result().failure.startswith("stroke")
+
+
+# ---------------------------------------------------------------------------- the Policy type
+def test_policies_round_trip_through_plain_data(rng):
+    from agents.ars import LinearPolicy
+    from agents.policy import Policy, load_artifact, policy_kinds
+    from agents.residual import ResidualSchedule
+    from agents.schedule import PhaseSchedule
+
+    obs = rng.uniform(-1, 1, 23).astype(np.float32)
+    obs[12] = 0.4
+    pols = [
+        PhaseSchedule(rng.uniform(-1, 1, (3, 12))),
+        LinearPolicy(rng.normal(0, 0.1, (12, 24)), rng.normal(0, 1, 23), rng.uniform(0.5, 2, 23)),
+        ResidualSchedule(rng.uniform(-1, 1, 12), rng.normal(0, 0.1, (2, 5))),
+    ]
+    assert {"phase_schedule", "linear", "residual_schedule", "sb3"} <= set(policy_kinds())
+    for p in pols:
+        d = p.to_dict()
+        assert d["kind"] == p.kind
+        q = load_artifact(d)
+        assert type(q) is type(p) and isinstance(q, Policy)
+        np.testing.assert_array_equal(q.act(obs), p.act(obs))
+        np.testing.assert_array_equal(q.predict(obs)[0], p.act(obs))
+    with pytest.raises(ValueError, match="unknown policy kind 'nope'"):
+        load_artifact({"kind": "nope"})
+
+
+def test_artifact_of_reads_new_and_earlier_results():
+    from agents.policy import Gains, anytime_artifacts, artifact_of, load_artifact
+
+    old = {"agent": "cmaes-schedule", "budget": 300, "env_id": "StewartGainSchedule-v1", "kp": [1e5] * 6, "kd": [1e4] * 6,
+           "extra": {"schedule": [[0.0] * 12] * 2, "anytime": {"100": {"action": [0.5] * 24}, "300": {"action": [0.1] * 24}}}}  # fmt: skip
+    art = artifact_of(old)
+    assert art == {"kind": "phase_schedule", "actions": [[0.0] * 12] * 2}
+    assert anytime_artifacts(old) == {"100": {"kind": "phase_schedule", "actions": [[0.5] * 12] * 2}}
+    gains = {"agent": "cmaes", "budget": 10, "env_id": "StewartPD-v1", "kp": [1e5] * 6, "kd": [1e4] * 6, "extra": {"best_action": [0.25] * 12}}
+    g = load_artifact(artifact_of(gains))
+    assert isinstance(g, Gains) and g.action.dtype == np.float32
+    np.testing.assert_array_equal(g.action, np.full(12, 0.25, np.float32))
+    assert artifact_of({**gains, "artifact": {"kind": "linear", "M": [[0.0]]}}) == {"kind": "linear", "M": [[0.0]]}
