@@ -141,6 +141,11 @@ def acc_status(acc: np.ndarray) -> np.ndarray | int:
     return acc[..., _A_STATUS].astype(np.int64) if acc.ndim > 1 else int(acc[_A_STATUS])
 
 
+def acc_failed(acc: np.ndarray) -> bool:
+    """Whether the rollout of running metrics ``acc`` (one vector) has ended in a failure."""
+    return acc[_A_STATUS] != STATUS_OK
+
+
 def acc_time(acc: np.ndarray):
     """The time of the last scored state (s)."""
     return acc[..., _A_T] if acc.ndim > 1 else float(acc[_A_T])

@@ -577,15 +577,15 @@ class Rollout:
     # ------------------------------------------------------------------ where it stands
     @property
     def n_steps(self) -> int:
-        return self._s["n_steps"]
+        return self._plan.n_steps
 
     @property
     def dt(self) -> float:
-        return self._s["dt"]
+        return self._plan.dt
 
     @property
     def t(self) -> float:
-        return self.k * self.dt
+        return self.k * self._plan.dt
 
     @property
     def started(self) -> bool:
@@ -600,11 +600,11 @@ class Rollout:
 
     @property
     def failed(self) -> bool:
-        return self.status != STATUS_OK
+        return bool(K.acc_failed(self._state.acc))
 
     @property
     def done(self) -> bool:
-        return self.failed or (self._started and self.k >= self.n_steps)
+        return (self._started and self.k >= self._plan.n_steps) or bool(K.acc_failed(self._state.acc))
 
     @property
     def iae(self) -> float:
@@ -672,16 +672,12 @@ class Rollout:
         not done, ``k >= 1``, not recording) and, given ``out``, write :meth:`observation` into
         ``out[:13]``. Returns ``(flags, kp, kd)``: flags 0; 1 when the action was clipped; 2 when a
         component is not finite (then nothing was done)."""
-        if self._box_terms is None:
-            raise ValueError("step_action needs gain_box= at construction")
-        if self.record:
-            raise ValueError("step_action does not record; use advance() on a recording rollout")
+        if self._box_terms is None or self.record or (out is not None and self._obs_spec is None):
+            raise ValueError("step_action needs gain_box= (and observe= to observe) at construction and a rollout that does not record")
         if self.done:
             raise RuntimeError("the rollout is finished (horizon reached or failed)")
-        if out is not None and self._obs_spec is None:
-            raise ValueError("an observation needs observe= (an ObsSpec) at construction")
         kp, kd = np.empty(6), np.empty(6)
-        k_stop = min(self.k + int(k), self.n_steps)
+        k_stop = min(self.k + int(k), self._plan.n_steps)
         k_new, flags = K.step_rollout(self._rk, action, kp, kd, self.k, k_stop, self._started, _NO_OBS if out is None else out)
         if flags != 2:
             self.k = k_new

@@ -1,0 +1,227 @@
+"""The leaderboard as data: every run's scores aggregated into per-entry estimates with bootstrap
+intervals (IQM, probability of improvement, per mission group), anytime curves and the
+fixed-target ERT."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from dataclasses import asdict
+
+import numpy as np
+
+from stewart_env.io import json_safe
+
+from . import stats
+from .suite import METRICS, SUITE_AGGREGATE, suite_for
+from .profile import Profile, _is_fixed, _spec
+from .scoring import read_run_json
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    v = {"python": platform.python_version(), "platform": platform.platform()}
+    for p in ("stewart-gym", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch", "cma", "mujoco", "ray"):
+        try:
+            v[p] = md.version(p)
+        except md.PackageNotFoundError:
+            v[p] = None
+    return v
+
+
+def _curve(history: list[dict], grid: np.ndarray) -> np.ndarray:
+    eps = np.array([h["episodes"] for h in history], float)
+    best = np.array([h["best_cost"] for h in history], float)
+    out = np.full(grid.size, np.nan)
+    for j, e in enumerate(grid):
+        k = np.searchsorted(eps, e, side="right") - 1
+        if k >= 0:
+            out[j] = best[k]
+    return out
+
+
+def _anytime_entry(profile: Profile, agent: str, rs: list[dict], names: list[str], ref: np.ndarray, reps: int) -> dict:
+    """Held-out IQM (normalised) at each anytime budget the entry's runs passed."""
+    from agents.base import ANYTIME_BUDGETS
+
+    out = {}
+    own = profile.budget_of(agent)
+    for mark in ANYTIME_BUDGETS:
+        if mark > own:
+            break
+        sc = [r["scores"] if mark == own else r["anytime"].get(str(mark)) for r in rs]
+        if any(s is None for s in sc):
+            continue  # runs recorded before the anytime scores
+        norm = np.array([[s[n]["cost"] for n in names] for s in sc]) / ref
+        out[str(mark)] = heldout_estimates(profile, norm[:, 1:], reps=min(reps, 1000))["iqm"]
+    return out
+
+
+def heldout_estimates(profile: Profile, heldout: np.ndarray, *, reps: int) -> dict[str, dict[str, float]]:
+    """The headline aggregates (IQM, median, mean with CIs) of the normalised held-out scores
+    ``(runs, missions but the training task)``: over every run x mission, or with every mission
+    group weighing the same (:data:`evaluation.suite.SUITE_AGGREGATE`)."""
+    if SUITE_AGGREGATE.get(profile.suite, "missions") == "groups":
+        groups = [g for _, g, _ in suite_for(profile.suite, profile.machine)][1:]
+        return stats.grouped_interval_estimates(heldout, groups, reps=reps)
+    return stats.interval_estimates(heldout, reps=reps)
+
+
+def static_sag(result: dict, machine) -> float | None:
+    """The static sag of a run's gains at home without payload, as a fraction of the machine's
+    nominal step: ``max_i F_static,i / Kp_i / A`` (None for entries that return a policy)."""
+    kp = result.get("kp")
+    if not kp:
+        return None
+    F = np.abs(machine.model.static_forces())
+    return float(np.max(F / np.asarray(kp, float)) / machine.task.step_amplitude)
+
+
+def random_median_cost(train_env: dict, n: int = 1000, seed: int = 0) -> float:
+    """The median training-task cost of ``n`` uniformly random actions (the easiest target)."""
+    import gymnasium as gym
+
+    import stewart_env  # noqa: F401
+
+    A = np.random.default_rng(np.random.SeedSequence([seed, 0x7A6])).uniform(-1, 1, (n, 12)).astype(np.float32)
+    venv = gym.make_vec("StewartPD-v1", num_envs=n, vectorization_mode="vector_entry_point", **train_env)
+    venv.reset(seed=seed)
+    _, r, _, _, _ = venv.step(A)
+    venv.close()
+    return float(np.median(-r))
+
+
+def _fixed_target(profile: Profile, runs: dict[str, list[dict]]) -> dict:
+    """COCO-style fixed-target results on the training task: a ladder of target costs from the
+    random-action median down to the best cost any run found, log-spaced; per entry and target the
+    expected running time (ERT, episodes), and the runtime ECDF over (run, target) pairs."""
+    learners = {a: rs for a, rs in runs.items() if not _is_fixed(a)}
+    if not learners:
+        return {}
+    best = min(min(h["best_cost"] for h in r["result"]["history"]) for rs in learners.values() for r in rs)
+    high = random_median_cost(dict(profile.train_env))
+    if not high > best:
+        return {}
+    targets = stats.target_ladder(high, best, 15)
+    top = max(profile.budget_of(a) for a in learners)
+    grid = np.unique(np.geomspace(1, top, 60).round())
+    per = {}
+    for a, rs in learners.items():
+        hits = np.array([[stats.hitting_episodes(r["result"]["history"], t) for t in targets] for r in rs])
+        used = np.array([r["result"]["episodes_used"] for r in rs], float)
+        wall = np.array([r["result"]["wall_time_s"] for r in rs], float)
+        per[a] = {
+            "ert": [stats.ert(hits[:, k], used) for k in range(len(targets))],
+            "successes": [int(np.isfinite(hits[:, k]).sum()) for k in range(len(targets))],
+            "runs": len(rs),
+            "wall_per_episode_s": float((wall / np.maximum(used, 1)).mean()),
+            "ecdf": stats.runtime_ecdf(hits, grid).tolist(),
+        }
+    return {"targets": targets.tolist(), "random_median": high, "best_found": best, "ecdf_episodes": grid.tolist(), "entries": per,
+            "definition": "ERT = episodes of all runs (unsuccessful ones with all they used) / successful runs; a run reaches a target "
+                          "when its best cost so far (best sampled episode, for policy learners) is at or below it"}  # fmt: skip
+
+
+def build_leaderboard(profile: Profile, runs_root: str) -> dict:
+    """Everything the outputs show: per-run scores, aggregates with CIs, curves, the profile."""
+    suite = suite_for(profile.suite, profile.machine)
+    names = [n for n, _, _ in suite]
+    groups = {n: g for n, g, _ in suite}
+    runs: dict[str, list[dict]] = {}
+    for agent, seed in profile.jobs():
+        d = os.path.join(runs_root, agent, f"seed-{seed}")
+        res = read_run_json(os.path.join(d, "result.json"))
+        sc = read_run_json(os.path.join(d, "scores.json"))
+        runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}})
+    ref = np.array([runs[profile.reference][0]["scores"][n]["cost"] for n in names])
+    from stewart_env.envs.task import TaskConfig
+
+    t_train = TaskConfig.build(**profile.train_env).t_end  # simulated seconds per training episode
+    from stewart_env.machine import load_machine
+
+    mach = load_machine(profile.machine)
+    entries = []
+    mats = {}
+    for agent, rs in runs.items():
+        cost = np.array([[r["scores"][n]["cost"] for n in names] for r in rs])
+        norm = cost / ref
+        mats[agent] = norm
+        reps = profile.bootstrap_reps
+        e = {
+            "entry": agent,
+            "kind": _spec(agent).kind,
+            "returns": _spec(agent).returns,
+            "n_runs": len(rs),
+            "training_cost": stats.interval_estimates(cost[:, :1], reps=reps),
+            "heldout_normalised": heldout_estimates(profile, norm[:, 1:], reps=reps),
+            # each mission group's own IQM (held-out missions), with CIs
+            "groups": {g: stats.interval_estimates(norm[:, [j for j, n in enumerate(names) if j and groups[n] == g]], reps=reps)["iqm"]
+                       for g in dict.fromkeys(groups[n] for n in names[1:])},
+            # the stiffness the gains give: the static sag at home as a fraction of the nominal step (median over runs)
+            "static_sag": (None if _spec(agent).returns != "gains" else float(np.median([static_sag(r["result"], mach) for r in rs]))),
+            "all_normalised": stats.interval_estimates(norm, reps=reps),
+            "failures": int(sum(r["scores"][n]["failure"] is not None for r in rs for n in names)),
+            "budget": profile.budget_of(agent) if not _is_fixed(agent) else 1,
+            "episodes_used": float(np.mean([r["result"]["episodes_used"] for r in rs])),
+            "wall_time_s": float(np.mean([r["result"]["wall_time_s"] for r in rs])),
+            # the time not spent simulating: the tuner's own overhead (and the run's bookkeeping)
+            "sim_time_s": float(np.mean([r["result"].get("sim_time_s", 0.0) for r in rs])),
+            "overhead_s": float(np.mean([r["result"]["wall_time_s"] - r["result"].get("sim_time_s", 0.0) for r in rs])),
+            "simulated_s": float(np.mean([r["result"]["episodes_used"] for r in rs]) * t_train),
+            "per_mission": {
+                n: {m: float(np.median([r["scores"][n][m] for r in rs])) for m in METRICS} | {"normalised_cost": float(np.median(norm[:, j]))}
+                for j, n in enumerate(names)
+            },
+        }
+        if not _is_fixed(agent):
+            e["anytime"] = _anytime_entry(profile, agent, rs, names, ref, reps)
+            grid = np.unique(np.linspace(0, profile.budget_of(agent), 21)[1:].round())
+            curves = np.array([_curve(r["result"]["history"], grid) for r in rs])
+            ok = ~np.isnan(curves).any(axis=0)
+            e["curve"] = {"episodes": grid[ok].tolist(), **stats.curve_iqm(curves[:, ok], reps=min(reps, 1000))}
+        entries.append(e)
+    entries.sort(key=lambda e: (e["heldout_normalised"]["iqm"]["value"], e["entry"]))
+    for rank, e in enumerate(entries, 1):
+        e["rank"] = rank
+    top = entries[0]["entry"]
+    poi = {
+        e["entry"]: stats.probability_of_improvement(mats[top][:, 1:], mats[e["entry"]][:, 1:], reps=profile.bootstrap_reps)
+        for e in entries
+        if e["entry"] != top
+    }
+    per_run = [
+        {"entry": a, "seed": r["seed"], "mission": n, "group": groups[n], **{m: r["scores"][n][m] for m in METRICS},
+         "normalised_cost": float(r["scores"][n]["cost"] / ref[j]), "failure": r["scores"][n]["failure"],
+         "episodes_used": r["result"]["episodes_used"], "wall_time_s": r["result"]["wall_time_s"],
+         "kp": r["result"]["kp"], "kd": r["result"]["kd"]}
+        for a, rs in runs.items() for r in rs for j, n in enumerate(names)
+    ]  # fmt: skip
+    fixed_target = _fixed_target(profile, runs)
+    weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
+    return {
+        "fixed_target": fixed_target,
+        "profile": asdict(profile),
+        "machine": {"name": mach.name, "file": mach.path, "parameters": dict(mach.summary())},
+        "versions": _versions(),
+        "missions": [{"name": n, "group": g, "env_kwargs": kw, "reference_cost": float(ref[j])} for j, (n, g, kw) in enumerate(suite)],
+        "entries": entries,
+        "probability_of_improvement": {"top": top, "vs": poi},
+        "runs": per_run,
+        "protocol": {
+            "training_task": ("StewartPD-v1 defaults: 0.1 m step of all legs, 1 s, no payload, no gravity compensation" if profile.machine is None
+                              else f"StewartPD-v1 on machine {mach.name}: its nominal step of all legs ({mach.task.step_amplitude:g} m, {mach.task.time_scale:g} s), no payload")
+            + (f", with {json.dumps(json_safe(profile.train_env))}" if profile.train_env else ""),
+            "suite": profile.suite,
+            "score": "eq. 16 cost per mission (circle: w1 * sum_i int |e_i| / radius dt), normalised by the reference entry's cost on that mission; lower is better",
+            "ranking": ("mean over the mission groups of each group's IQM of the normalised held-out scores (every group weighs the same)"
+                        if SUITE_AGGREGATE.get(profile.suite, "missions") == "groups"
+                        else "IQM of the normalised held-out scores (all missions but the training task) over runs x missions"),
+            "group_weights": weights,
+            # single: the paper's one training task; multi: a training distribution drawn per episode
+            "protocol": "multi" if (profile.train_env or {}).get("distribution") else "single",
+            "sources": TaskConfig.build(**profile.train_env).sources,
+            "ci": "95 % stratified percentile bootstrap over runs",
+        },
+    }

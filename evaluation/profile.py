@@ -1,0 +1,147 @@
+"""Leaderboard profiles: the schema of a profile file, its validation, and the shipped profiles."""
+
+from __future__ import annotations
+
+import importlib.resources
+import os
+from dataclasses import MISSING, dataclass, field, fields
+
+
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from .suite import SUITES
+
+
+#: the shipped profiles (package data, read through importlib.resources)
+PROFILE_DIR = importlib.resources.files("evaluation").joinpath("profiles")
+def _spec(name: str):
+    from agents import registry
+
+    return registry.get(name)
+
+
+def _is_fixed(name: str) -> bool:
+    return _spec(name).kind == "fixed"
+
+
+def _fixed_names() -> list[str]:
+    from agents import registry
+
+    return registry.names("fixed")
+
+
+def __getattr__(name: str):  # LEARNERS and FIXED: read from the tuner registry
+    from agents import registry
+
+    if name == "LEARNERS":
+        return tuple(registry.names("learner"))
+    if name == "FIXED":
+        return tuple(registry.names("fixed"))
+    raise AttributeError(name)
+
+
+@dataclass
+class Profile:
+    """A leaderboard configuration (a TOML file; see ``evaluation/profiles/``)."""
+
+    name: str
+    budget: int
+    seeds: list[int]
+    agents: list[str]
+    fixed: list[str] = field(default_factory=_fixed_names)
+    reference: str = "paper"
+    agent_config: dict = field(default_factory=dict)
+    train_env: dict = field(default_factory=dict)
+    workers: int = 2
+    bootstrap_reps: int = 2000
+    description: str = ""
+    suite: str = "paper"
+    machine: str | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.budget) < 1:
+            raise ValueError(f"profile {self.name}: budget must be >= 1, got {self.budget}")
+        if not self.seeds:
+            raise ValueError(f"profile {self.name}: give at least one seed")
+        from agents import registry
+
+        learners, fixed = registry.names("learner"), registry.names("fixed")
+        for a in self.agents:
+            if a not in learners:
+                raise ValueError(f"profile {self.name}: unknown agent {a!r}; learners are {learners}")
+        for f in self.fixed:
+            if f not in fixed:
+                raise ValueError(f"profile {self.name}: unknown fixed entry {f!r}; fixed entries are {fixed}")
+        if self.suite not in SUITES:
+            raise ValueError(f"profile {self.name}: suite must be one of {sorted(SUITES)}, got {self.suite!r}")
+        if self.reference not in fixed:
+            raise ValueError(f"profile {self.name}: reference must be a fixed entry, got {self.reference!r}")
+        if self.machine is not None:
+            from stewart_env.machine import load_machine
+
+            try:
+                load_machine(self.machine)
+            except ValueError as e:
+                raise ValueError(f"profile {self.name}: machine: {e}") from None
+            have = self.train_env.get("machine")
+            if have is not None and have != self.machine:
+                raise ValueError(f"profile {self.name}: machine {self.machine!r} and train_env machine {have!r} differ")
+            # the machine is part of the training task (recorded with every run)
+            self.train_env = {**self.train_env, "machine": self.machine}
+        self.budget = int(self.budget)
+        self.seeds = [int(s) for s in self.seeds]
+
+    def budget_of(self, agent: str) -> int:
+        """An entry's budget: the profile's, or its own ``budget`` in ``agent_config`` (for a tuner
+        whose cost per episode grows with the episodes, such as Gaussian-process BO)."""
+        b = (self.agent_config.get(agent) or {}).get("budget", self.budget)
+        if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+            raise ValueError(f"profile {self.name}: agent_config.{agent}.budget must be an integer >= 1, got {b!r}")
+        return min(b, self.budget)  # never above the profile's (a smaller --budget caps it too)
+
+    def config_of(self, agent: str) -> dict:
+        """The tuner options of ``agent`` (its ``agent_config`` without ``budget``)."""
+        return {k: v for k, v in (self.agent_config.get(agent) or {}).items() if k != "budget"}
+
+    def jobs(self) -> list[tuple[str, int]]:
+        fixed = list(dict.fromkeys(self.fixed + [self.reference]))
+        return [(a, s) for a in self.agents for s in self.seeds] + [(f, 0) for f in fixed]
+
+
+def shipped_profiles() -> list[str]:
+    return sorted(p.name[:-5] for p in PROFILE_DIR.iterdir() if p.name.endswith(".toml"))
+
+
+def load_profile(name_or_path: str) -> Profile:
+    """A profile by name (``quick``, ``paper``) or from a TOML path; every error names the file."""
+    if os.path.isfile(name_or_path):
+        path, text = name_or_path, open(name_or_path, "rb").read()
+    else:
+        res = PROFILE_DIR.joinpath(f"{name_or_path}.toml")
+        if name_or_path.endswith(".toml") or not res.is_file():
+            raise ValueError(f"no profile {name_or_path!r}: give a TOML file or one of {shipped_profiles()}")
+        path, text = f"{name_or_path} (shipped profile)", res.read_bytes()
+    try:
+        data = tomllib.loads(text.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"profile {path}: not valid TOML: {e}") from None
+    data.setdefault("name", os.path.splitext(os.path.basename(name_or_path))[0])
+    m = data.get("machine")
+    if isinstance(m, str) and os.path.isfile(name_or_path):  # a machine file next to the profile
+        beside = os.path.join(os.path.dirname(os.path.abspath(name_or_path)), m)
+        if not os.path.isabs(m) and os.path.isfile(beside):
+            data["machine"] = beside
+        elif os.path.isfile(m):
+            data["machine"] = os.path.abspath(m)
+    names = [f.name for f in fields(Profile)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"profile {path}: unknown key(s) {unknown}; valid keys: {names}")
+    missing = [f.name for f in fields(Profile) if f.default is MISSING and f.default_factory is MISSING and f.name not in data]
+    if missing:
+        raise ValueError(f"profile {path}: missing key(s) {missing}")
+    return Profile(**data)

@@ -1,0 +1,134 @@
+"""The leaderboard's outputs: Markdown, CSV, JSON and the figures, written atomically."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from stewart_env.io import atomic_json, atomic_write
+
+from .suite import METRICS
+
+
+def _fmt(ie: dict, digits: int = 3) -> str:
+    return f"{ie['value']:.{digits}f} [{ie['ci_low']:.{digits}f}, {ie['ci_high']:.{digits}f}]"
+
+
+def leaderboard_markdown(board: dict) -> str:
+    p = board["profile"]
+    lines = [
+        f"# Leaderboard: profile `{p['name']}`, machine `{(board.get('machine') or {}).get('name', 'table1')}`",
+        "",
+        f"Budget {p['budget']} episodes per run on the training task ({board['protocol']['training_task']}), seeds {p['seeds']}; "
+        f"every entry scored on {len(board['missions']) - 1} held-out missions (suite `{p.get('suite', 'paper')}`). "
+        f"Score: eq. 16 cost divided by the `{p['reference']}` entry's cost on "
+        "the same mission (lower is better; 1 = the paper's gains). Ranked by the "
+        + ("group-weighted IQM of the held-out scores (below the table); " if "mission groups" in board["protocol"]["ranking"] else "IQM of the held-out scores; ")
+        + "brackets are 95 % stratified-bootstrap confidence intervals.",
+        "",
+        "| rank | entry | kind | runs | held-out IQM | held-out median | held-out mean | training-task cost (IQM) | failures | episodes | simulated (s) | wall (s) | overhead (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for e in board["entries"]:
+        h = e["heldout_normalised"]
+        lines.append(
+            f"| {e['rank']} | {e['entry']} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} | {_fmt(h['median'])} | {_fmt(h['mean'])} | "
+            f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
+            f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} |"
+        )
+    pr = board["protocol"]
+    if pr.get("group_weights"):
+        lines += ["", f"Ranking: {pr['ranking']}; each group's share of it: "
+                  + ", ".join(f"{g} {100 * w:.0f} %" for g, w in pr["group_weights"].items()) + "."]
+    if pr.get("sources"):
+        lines += ["", "Actuator, sensor and controller of the training task from: "
+                  + ", ".join(f"{k} {v}" for k, v in pr["sources"].items()) + " (a machine file's own tables win over a preset)."]
+    gnames = list(dict.fromkeys(g for e in board["entries"] for g in (e.get("groups") or {})))
+    if gnames:
+        lines += ["", "## Mission groups: held-out IQM per group", "",
+                  "Normalised as above; static sag: the sag of the gains under the static leg load at home, as a fraction of the nominal step "
+                  "(median over runs; a stiffness metric, not in the ranking; - for policies).", "",
+                  "| entry | " + " | ".join(gnames) + " | static sag |", "| --- |" + " --- |" * (len(gnames) + 1)]  # fmt: skip
+        for e in board["entries"]:
+            g = e.get("groups") or {}
+            sag = e.get("static_sag")
+            lines.append(f"| {e['entry']} | " + " | ".join(_fmt(g[n]) if n in g else "-" for n in gnames) + f" | {'-' if sag is None else f'{sag:.4f}'} |")
+    own = [e for e in board["entries"] if e["kind"] == "learner" and e.get("budget", p["budget"]) != p["budget"]]
+    if own:
+        lines += ["", "Entries run at their own budget (`agent_config.<entry>.budget`), compare them at that budget in the anytime table: "
+                  + ", ".join(f"`{e['entry']}` {e['budget']} episodes" for e in own) + "."]
+    lines += ["", "Overhead: wall time not spent simulating (the tuner's own computation and the run's bookkeeping); "
+              "simulated: episodes x the training task's horizon."]
+    top = board["probability_of_improvement"]["top"]
+    lines += ["", f"## Probability that `{top}` beats each entry on a held-out mission", "", "| vs | P(improvement) |", "| --- | --- |"]
+    for k, v in board["probability_of_improvement"]["vs"].items():
+        lines.append(f"| {k} | {_fmt(v, 2)} |")
+    marks = sorted({int(k) for e in board["entries"] for k in (e.get("anytime") or {})})
+    if marks:
+        lines += ["", "## Anytime: held-out IQM after 100, 300, 1000 and 3000 episodes", "",
+                  "What each learner would deliver at that budget (its best gains or schedule so far, or its policy then), scored on the held-out suite.", "",
+                  "| entry | " + " | ".join(f"{m} episodes" for m in marks) + " |", "| --- |" + " --- |" * len(marks)]  # fmt: skip
+        for e in board["entries"]:
+            if e["kind"] != "learner":
+                continue
+            a = e.get("anytime") or {}
+            lines.append(f"| {e['entry']} | " + " | ".join(_fmt(a[str(m)]) if str(m) in a else "-" for m in marks) + " |")
+    ft = board.get("fixed_target") or {}
+    if ft:
+        T = ft["targets"]
+        pick = sorted({0, len(T) // 4, len(T) // 2, (3 * len(T)) // 4, len(T) - 1})
+        lines += ["", "## Fixed target: expected running time to reach a training-task cost", "",
+                  f"Targets log-spaced from the median cost of random gains ({ft['random_median']:.4f}) to the best cost any run found "
+                  f"({ft['best_found']:.4f}); {len(T)} in `leaderboard.json`, {len(pick)} here. ERT in episodes (COCO: unsuccessful runs count "
+                  "with all the episodes they used; inf when no run reached it), successful runs in brackets. The runtime ECDF over all "
+                  "(run, target) pairs is `figures/ecdf.png`.", "",
+                  "| entry | " + " | ".join(f"cost <= {T[k]:.4f}" for k in pick) + " |", "| --- |" + " --- |" * len(pick)]  # fmt: skip
+        order = [e["entry"] for e in board["entries"] if e["entry"] in ft["entries"]]
+        for a in order:
+            d = ft["entries"][a]
+            lines.append(f"| {a} | " + " | ".join(("inf" if not np.isfinite(d['ert'][k]) else f"{d['ert'][k]:.0f}") + f" ({d['successes'][k]}/{d['runs']})" for k in pick) + " |")
+    names = [m["name"] for m in board["missions"]]
+    lines += ["", "## Median cost per mission", "", "| entry | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
+    for e in board["entries"]:
+        lines.append(f"| {e['entry']} | " + " | ".join(f"{e['per_mission'][n]['cost']:.4f}" for n in names) + " |")
+    lines += ["", "## Median step metrics on the training task", "", "| entry | settling time (s) | overshoot (%) | steady-state error (mm) | peak force (kN) |", "| --- | --- | --- | --- | --- |"]
+    for e in board["entries"]:
+        m = e["per_mission"][names[0]]
+        lines.append(f"| {e['entry']} | {m['settling_time']:.4f} | {100 * m['overshoot']:.2f} | {1e3 * m['steady_state_error']:.3f} | {m['peak_force'] / 1e3:.1f} |")
+    circ = [n for n in names if n.startswith("circle")]
+    lines += ["", "## Circle (eq. 17): median task-space error", "", "| entry | " + " | ".join(f"{n} max (mm)" for n in circ) + " |", "| --- |" + " --- |" * len(circ)]
+    for e in board["entries"]:
+        lines.append(f"| {e['entry']} | " + " | ".join(f"{1e3 * e['per_mission'][n]['task_error_max']:.4f}" for n in circ) + " |")
+    v = board["versions"]
+    lines += ["", "Figures: `figures/`. Everything (per-seed scores, the profile, package versions): `leaderboard.json`, `leaderboard.csv`.",
+              "", "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val) + "."]
+    return "\n".join(lines) + "\n"
+
+
+CSV_FIELDS = ("entry", "seed", "mission", "group", *METRICS, "normalised_cost", "failure", "episodes_used", "wall_time_s", "machine")
+
+
+def leaderboard_csv(board: dict) -> str:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_FIELDS)
+    machine = (board.get("machine") or {}).get("name", "table1")
+    for r in board["runs"]:
+        r = {**r, "machine": machine}
+        w.writerow([("" if r[k] is None else repr(r[k]) if isinstance(r[k], float) else r[k]) for k in CSV_FIELDS])
+    return buf.getvalue()
+
+
+def write_outputs(board: dict, out: str, *, figures: bool = True, runs_root: str | None = None) -> None:
+    os.makedirs(out, exist_ok=True)
+    atomic_write(os.path.join(out, "leaderboard.md"), leaderboard_markdown(board).encode())
+    atomic_json(os.path.join(out, "leaderboard.json"), board)
+    atomic_write(os.path.join(out, "leaderboard.csv"), leaderboard_csv(board).encode())
+    if figures:
+        from .figures import leaderboard_figures
+
+        leaderboard_figures(board, os.path.join(out, "figures"))
