@@ -52,23 +52,17 @@ def default_payloads(machine) -> list[float]:
 
 def leg_step_metrics(traj, A: float, band: float) -> list[dict]:
     """Per leg of a leg-step response: overshoot (fraction of the leg's step), settling time
-    (the last exit from +-band*A around the final value, linearly interpolated between samples
-    as the simulator's cost does), steady-state error (m) and peak force (N)."""
+    (:func:`stewart_env.simulator.settling_time` of the leg: the last exit from +-band*A around
+    its final value, as the cost measures it), steady-state error (m) and peak force (N)."""
+    from stewart_env.simulator import settling_time
+
     out = []
     t = traj.t
     for i in range(6):
         L, Lr = traj.L[:, i], traj.L_ref[:, i]
         d = Lr[-1] - L[0]
         y = (L - L[0]) / d if abs(d) > 0 else np.zeros_like(L)
-        dev = np.abs(L - L[-1]) - band * A
-        outside = np.flatnonzero(dev > 0)
-        if not outside.size:
-            ts = 0.0
-        elif outside[-1] + 1 >= t.size:
-            ts = float(t[-1])
-        else:  # interpolate the crossing of the band between the last sample outside and the next
-            k = outside[-1]
-            ts = float(t[k] + (t[k + 1] - t[k]) * dev[k] / (dev[k] - dev[k + 1]))
+        ts = settling_time(L, t[1] - t[0] if t.size > 1 else 0.0, A, band)  # the simulator's one definition
         out.append({"leg": i + 1, "step": float(d), "overshoot": float(max(0.0, y.max() - 1.0)), "settling_time": ts,
                     "steady_state_error": float(abs(Lr[-1] - L[-1])), "peak_force": float(np.abs(traj.F[:, i]).max())})  # fmt: skip
     return out

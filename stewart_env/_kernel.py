@@ -502,22 +502,34 @@ def step_rollout(rk, action, kp, kd, k_start, k_stop, continuation, obs):
 
 
 @njit(cache=True)
-def _last_exit(Lh, Ch, n_steps, dt, A, band, centre):
-    """``(ts, iae_ts)``: the last exit of the legs from the band of +-band*A around ``centre``
-    (6 leg lengths), linearly interpolated between steps, and the IAE accumulated up to it. The
-    one settling-time definition (the paper's 2 % criterion, eq. 16)."""
+def exit_step(Lh, n_steps, A, band, centre):
+    """``(k, frac)``: the legs' last exit from the band of +-band*A around ``centre`` (one value
+    per column of ``Lh``, rows the coarse steps 0..n_steps), between steps ``k`` and ``k + 1`` at
+    the fraction ``frac`` (linear interpolation); ``k = n_steps``: still outside at the horizon;
+    ``k = -1``: never outside. The one settling-time definition (the paper's 2 % criterion,
+    eq. 16): the kernel's metrics and ``stewart-tune``'s per-leg report both use it."""
     d_next = 0.0
     for kk in range(n_steps, -1, -1):
         d = 0.0
-        for i in range(6):
+        for i in range(Lh.shape[1]):
             d = max(d, abs(Lh[kk, i] - centre[i]) / A)
         if d > band:
             if kk == n_steps:
-                return n_steps * dt, Ch[n_steps]  # still outside the band at the horizon
-            frac = (d - band) / (d - d_next)
-            return (kk + frac) * dt, Ch[kk] + frac * (Ch[kk + 1] - Ch[kk])
+                return n_steps, 0.0
+            return kk, (d - band) / (d - d_next)
         d_next = d
-    return 0.0, 0.0
+    return -1, 0.0
+
+
+@njit(cache=True)
+def _last_exit(Lh, Ch, n_steps, dt, A, band, centre):
+    """``(ts, iae_ts)``: the settling time (:func:`exit_step`) and the IAE accumulated up to it."""
+    kk, frac = exit_step(Lh, n_steps, A, band, centre)
+    if kk < 0:
+        return 0.0, 0.0
+    if kk == n_steps:
+        return n_steps * dt, Ch[n_steps]  # still outside the band at the horizon
+    return (kk + frac) * dt, Ch[kk] + frac * (Ch[kk + 1] - Ch[kk])
 
 
 @njit(cache=True)

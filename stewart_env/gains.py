@@ -86,21 +86,45 @@ class GainBox:
 TABLE1_BOX = GainBox()
 
 
+def check_action(action: Any, shape: tuple = (12,), *, clip: bool = True, name: str = "action") -> tuple[np.ndarray, Any]:
+    """The one action validator: ``action`` as float64 of ``shape`` (``(..., 12)``: any batch of
+    12-vectors), refusing what is not real numbers, the wrong shape or not finite with an error
+    that names the component. Values outside [-1, 1] are clipped (``clip=True``; the second value
+    says which rows were: a bool for one action, an array for a batch) or refused. Every entry
+    point that takes actions (the envs, their vector forms, :func:`action_to_gains`) uses it."""
+    if type(action) is np.ndarray and action.shape == shape and action.dtype.kind == "f":
+        a = action.astype(np.float64)
+        if -1.0 <= a.min() and a.max() <= 1.0:  # the common case: in range (NaN fails both tests)
+            return a, (False if a.ndim == 1 else np.zeros(a.shape[:-1], bool))
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got dtype {raw.dtype} ({raw.ravel()[:3].tolist()}...)")
+    a = raw.astype(np.float64)
+    if shape[:1] == (Ellipsis,):
+        if a.shape[-len(shape) + 1 :] != shape[1:] or a.ndim < len(shape) - 1:
+            raise ValueError(f"{name} must have shape (..., {', '.join(map(str, shape[1:]))}), got {a.shape}")
+    elif a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        i = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"{name} must be finite; {name}[{', '.join(map(str, i))}] = {a[tuple(i)]}")
+    out = np.abs(a) > 1.0
+    if not clip:
+        if np.any(out):
+            i = np.argwhere(out)[0]
+            raise ValueError(f"{name} must lie in [-1, 1]; {name}[{', '.join(map(str, i))}] = {a[tuple(i)]}")
+        return a, (False if a.ndim == 1 else np.zeros(a.shape[:-1], bool))
+    rows = np.any(out, axis=-1)
+    return np.clip(a, -1.0, 1.0), (bool(rows) if a.ndim == 1 else rows)
+
+
 def action_to_gains(action: Any, box: GainBox | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(kp, kd)`` for an action in [-1, 1]^12 (``[kp_1..6, kd_1..6]``), log-uniform in the box
     (default: Table I's; an environment's is ``env.unwrapped.gain_box``).
 
     Works on batches (..., 12). Values outside [-1, 1] raise; clip first if that is intended.
     """
-    a = np.asarray(action, dtype=float)
-    if a.shape[-1:] != (12,):
-        raise ValueError(f"action must have shape (..., 12), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        i = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action must be finite; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
-    if np.any(np.abs(a) > 1.0):
-        i = np.argwhere(np.abs(a) > 1.0)[0]
-        raise ValueError(f"action must lie in [-1, 1]; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
+    a, _ = check_action(action, (..., 12), clip=False)
     return _gains_of_valid_action(a, box)
 
 

@@ -44,7 +44,7 @@ import numpy as np
 from .actuators import Actuator, Sensor
 from .files import FORMAT, MachineFileError, check_format, dumps_toml, loads_toml, read_toml
 from .gains import TABLE1_BOX, GainBox
-from .model import DENSITY_RANGE, JOINT_RADIUS_RANGE, MAX_LEG_LENGTH, MODEL_FIELDS, StewartModel, check_plausible, model_from_dict, model_to_dict
+from .model import DENSITY_RANGE, JOINT_RADIUS_RANGE, MAX_LEG_LENGTH, MAX_PAYLOAD_RATIO, MODEL_FIELDS, StewartModel, check_plausible, model_from_dict, model_to_dict
 
 __all__ = [
     "FORMAT",
@@ -63,6 +63,8 @@ __all__ = [
     "JOINT_RADIUS_RANGE",
     "MAX_LEG_LENGTH",
     "DENSITY_RANGE",
+    "MAX_PAYLOAD_RATIO",
+    "DEFAULT_PAYLOAD_RATIO",
 ]
 
 TOP_KEYS = ("format", "description", "source", "machine", "gains", "actuator", "sensor", "controller", "task", "requirements")
@@ -75,7 +77,9 @@ TASK_KEYS = ("step_amplitude", "circle_radius", "max_payload", "max_amplitude", 
 STEP_FRACTION = 0.10
 CIRCLE_FRACTION = 0.01
 MAX_AMPLITUDE_FRACTION = 0.5
-MAX_PAYLOAD_RATIO = 2.5
+#: a task's default ``max_payload`` (the payloads it is tuned and scored for), as a multiple of
+#: the platform mass; the model's own limit on any payload is :data:`stewart_env.model.MAX_PAYLOAD_RATIO`
+DEFAULT_PAYLOAD_RATIO = 2.5
 
 
 @dataclass(frozen=True)
@@ -158,8 +162,8 @@ class Machine:
             mt = MachineTask(**{k: task.get(k, getattr(auto, k)) for k in TASK_KEYS})
         except ValueError as e:
             raise MachineFileError(f"{where} [task]: {e}") from None
-        if mt.max_payload > 100.0 * model.platform_mass:  # StewartModel's own limit on payloads
-            raise MachineFileError(f"{where} [task]: max_payload {mt.max_payload} kg is above 100 x platform_mass ({100 * model.platform_mass:g} kg)")
+        if mt.max_payload > MAX_PAYLOAD_RATIO * model.platform_mass:  # StewartModel's own limit on payloads
+            raise MachineFileError(f"{where} [task]: max_payload {mt.max_payload} kg is above {MAX_PAYLOAD_RATIO:g} x platform_mass ({MAX_PAYLOAD_RATIO * model.platform_mass:g} kg)")
         try:
             check_task(model, mt, auto)
         except ValueError as e:
@@ -340,7 +344,7 @@ def derived_task(model: StewartModel) -> MachineTask:
     step = min(STEP_FRACTION * S, room) if room > 0 else STEP_FRACTION * S
     t1 = StewartModel.table1()
     ts = float(f"{math.sqrt(S / (t1.stroke[1] - t1.stroke[0])):.2g}")
-    return MachineTask(step, CIRCLE_FRACTION * S, MAX_PAYLOAD_RATIO * model.platform_mass, MAX_AMPLITUDE_FRACTION * S, ts)
+    return MachineTask(step, CIRCLE_FRACTION * S, DEFAULT_PAYLOAD_RATIO * model.platform_mass, MAX_AMPLITUDE_FRACTION * S, ts)
 
 
 # ---------------------------------------------------------------------------- plausibility of a file's own numbers

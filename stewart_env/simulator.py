@@ -26,7 +26,7 @@ from .missions import Mission
 from .model import StewartModel
 
 __all__ = ["Trajectory", "SimOptions", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs",
-           "STATUS_OK", "STATUS_SINGULAR", "STATUS_STROKE", "STATUS_DIVERGED", "STATUS_NO_HOLD", "simulate", "simulate_batch", "hold_equilibrium", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
+           "STATUS_OK", "STATUS_SINGULAR", "STATUS_STROKE", "STATUS_DIVERGED", "STATUS_NO_HOLD", "simulate", "simulate_batch", "hold_equilibrium", "settling_time", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
 
 #: Default integration step (s). With the start-up refinement below, RK4 at 1 ms keeps leg
 #: lengths and platform position within 1e-7 m of a run at 1/8 of the step at the upper gain
@@ -225,6 +225,20 @@ def _setup(model: StewartModel, mission: Mission, opts: SimOptions) -> dict:
         ref=Reference(Lr, dLr, pose, bool(const), float(A), dnorm),
         plan=Plan(dt, n_steps, sample_every, hold_every, n_fine, STARTUP_SUBSTEPS, delay, False, SETTLING_BAND),
     )  # fmt: skip
+
+
+def settling_time(L: np.ndarray, dt: float, A: float, band: float = SETTLING_BAND, centre: Any = None) -> float:
+    """The settling time of leg lengths ``L`` sampled every ``dt`` from t = 0 ((n + 1, k): k legs):
+    their last exit from the band of +-``band`` * ``A`` around ``centre`` (default the last
+    sample), linearly interpolated, as the simulator's metrics measure it (the horizon when still
+    outside at the end, 0 when never outside)."""
+    L = np.ascontiguousarray(np.asarray(L, float).reshape(len(L), -1))
+    c = L[-1] if centre is None else np.ascontiguousarray(np.broadcast_to(np.asarray(centre, float), L.shape[1:]))
+    n = L.shape[0] - 1
+    kk, frac = K.exit_step(L, n, float(A), float(band), c)
+    if kk < 0:
+        return 0.0
+    return float(n * dt) if kk == n else float((kk + frac) * dt)
 
 
 def _payloads(model: StewartModel, payload: Any, N: int) -> np.ndarray:

@@ -8,29 +8,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..gains import check_action as _check_action
 from .task import TaskConfig
 
 __all__ = ["StewartTaskEnv", "check_action"]
 
 
 def check_action(action: Any, shape: tuple[int, ...] = (12,)) -> tuple[np.ndarray, bool]:
-    """Validate an action: NaN/inf raise naming the component, wrong shapes raise, values
-    outside [-1, 1] are clipped (returned flag True)."""
-    if type(action) is np.ndarray and action.shape == shape and action.dtype.kind == "f":
-        a = action.astype(np.float64)
-        if -1.0 <= a.min() and a.max() <= 1.0:  # the common case: in range (NaN fails both tests)
-            return a, False
-    raw = np.asarray(action)
-    if raw.dtype.kind not in "iuf":
-        raise ValueError(f"action must be real numbers, got dtype {raw.dtype} ({np.asarray(action).ravel()[:3].tolist()}...)")
-    a = raw.astype(np.float64)
-    if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        i = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action must be finite; action[{', '.join(map(str, i))}] = {a[tuple(i)]}")
-    clipped = bool(np.any(np.abs(a) > 1.0))
-    return np.clip(a, -1.0, 1.0), clipped
+    """Validate an action (:func:`stewart_env.gains.check_action`): NaN/inf raise naming the
+    component, wrong shapes raise, values outside [-1, 1] are clipped (returned flag True)."""
+    return _check_action(action, shape)
 
 
 class StewartTaskEnv(gym.Env):

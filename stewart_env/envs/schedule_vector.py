@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..gains import _gains_of_valid_action
+from ..gains import _gains_of_valid_action, check_action
 from ..simulator import RolloutBatch
 from .gain_schedule import StewartGainScheduleEnv
 from .vector import merge_infos, seed_list
@@ -88,19 +88,8 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         return self._obs.copy(), infos
 
     def _decode(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raw = np.asarray(actions)
-        shape = (self.num_envs,) + self.single_action_space.shape
-        if raw.shape != shape:
-            raise ValueError(f"actions must have shape {shape}, got {raw.shape}")
-        if raw.dtype.kind not in "iuf":
-            raise ValueError(f"actions must be real numbers, got dtype {raw.dtype}")
-        a = raw.astype(np.float64)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            i, c = np.argwhere(bad)[0]
-            raise ValueError(f"actions must be finite; actions[{i}, {c}] = {a[i, c]}")
-        clipped = np.any(np.abs(a) > 1.0, axis=1)
-        kp, kd = _gains_of_valid_action(np.clip(a, -1.0, 1.0), self.task.gain_box)  # checked above
+        a, clipped = check_action(actions, (self.num_envs,) + self.single_action_space.shape, name="actions")
+        kp, kd = _gains_of_valid_action(a, self.task.gain_box)  # checked above
         return kp, kd, clipped
 
     def step(self, actions: Any):
