@@ -25,7 +25,7 @@ from .gains import GainBox
 from .missions import Mission
 from .model import StewartModel
 
-__all__ = ["Trajectory", "SimOptions", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs",
+__all__ = ["Trajectory", "SimOptions", "StepPlan", "plan_steps", "multiple_of_dt", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs",
            "STATUS_OK", "STATUS_SINGULAR", "STATUS_STROKE", "STATUS_DIVERGED", "STATUS_NO_HOLD", "simulate", "simulate_batch", "hold_equilibrium", "settling_time", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
 
 #: Default integration step (s). With the start-up refinement below, RK4 at 1 ms keeps leg
@@ -137,6 +137,63 @@ class SimOptions:
         return dataclasses.replace(self, **changes)
 
 
+@dataclass(frozen=True)
+class StepPlan:
+    """The step counts of a simulation, validated once (:func:`plan_steps`): ``dt``, ``n_steps``
+    of it to the horizon, a recorded sample every ``sample_every`` steps, a controller sample
+    every ``hold_every`` steps (0: continuous) and a sensor ``delay`` in steps."""
+
+    dt: float
+    n_steps: int
+    sample_every: int
+    hold_every: int
+    delay: int
+
+
+def multiple_of_dt(name: str, value: Any, dt: float, *, allow_zero: bool = False, origin: str = "", dt_origin: str = "") -> int:
+    """``value / dt`` as a whole number of steps, or a ``ValueError`` that names ``name`` (with
+    where its value and dt's came from, ``origin`` and ``dt_origin``). None is 0 steps."""
+    if value is None:
+        return 0
+    m = float(value) / dt
+    if not (math.isfinite(m) and m >= (0 if allow_zero else 1 - 1e-9) and abs(m - round(m)) < 1e-6):
+        raise ValueError(f"{name} ({value!r} s{origin}) must be a {'' if allow_zero else 'positive '}multiple of dt ({dt} s{dt_origin})")
+    return int(round(m))
+
+
+def plan_steps(
+    t_end: float, dt: float | None = None, *, sample_dt: float | None = None, control_period: float | None = None, sensor: Any = None,
+    time_constants: Any = (), horizon_name: str = "t_end", origins: dict[str, str] | None = None,
+) -> StepPlan:  # fmt: skip
+    """The one check of a simulation's times: ``dt`` a positive step; the horizon ``t_end`` a
+    whole multiple of it, within :data:`MAX_STEPS`; ``sample_dt``, ``control_period`` and the
+    sensor's delay whole multiples; a noisy or delayed sensor only with a sampled controller; an
+    actuator lag (each of ``time_constants``) 0 or at least ``dt``. Errors name the value and,
+    from ``origins`` (name -> text), where it came from. The simulator, the task and the envs use it."""
+    o = origins or {}
+    dt = DEFAULT_DT if dt is None else float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive time step (s), got {dt!r}{o.get('dt', '')}")
+    t_end = float(t_end)
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"{horizon_name} must be a positive duration (s), got {t_end!r}{o.get('t_end', '')}")
+    n_steps = int(round(t_end / dt))
+    if abs(t_end / dt - n_steps) > 1e-9 * max(t_end / dt, 1.0) or n_steps < 1:
+        raise ValueError(f"{horizon_name} ({t_end} s{o.get('t_end', '')}) must be a multiple of dt ({dt} s{o.get('dt', '')})")
+    if n_steps > MAX_STEPS:
+        raise ValueError(f"{'t_end' if horizon_name == 't_end' else 'horizon'} / dt = {n_steps:,} steps is above the limit of {MAX_STEPS:,} steps per rollout (memory); use a larger dt or a shorter horizon")
+    sample_every = multiple_of_dt("sample_dt", sample_dt, dt, dt_origin=o.get("dt", "")) or 1
+    hold_every = multiple_of_dt("control_period", control_period, dt, origin=o.get("control_period", ""), dt_origin=o.get("dt", ""))
+    sensor = Sensor.make(sensor)
+    if not sensor.ideal and hold_every == 0:
+        raise ValueError(f"sensor noise and delay ({sensor}{o.get('sensor', '')}) need a sampled controller: pass control_period (s, a multiple of dt){o.get('sensor_hint', '')}")
+    delay = multiple_of_dt("sensor delay", sensor.delay, dt, allow_zero=True, dt_origin=o.get("dt", ""))
+    for tau in time_constants:
+        if tau and tau < dt * (1 - 1e-9):
+            raise ValueError(f"actuator time_constant ({tau} s{o.get('actuator', '')}) must be 0 or >= dt ({dt} s{o.get('dt', '')}); use a smaller dt for a faster actuator")
+    return StepPlan(dt, n_steps, sample_every, hold_every, delay)
+
+
 def _options(options: SimOptions | None, kw: dict) -> SimOptions:
     if options is None:
         if "t_end" not in kw:
@@ -162,36 +219,10 @@ def _setup(model: StewartModel, mission: Mission, opts: SimOptions) -> dict:
         raise TypeError(f"model must be a StewartModel, got {type(model).__name__}")
     if not isinstance(mission, Mission):
         raise TypeError(f"mission must be a Mission (see stewart_env.missions), got {type(mission).__name__}")
-    dt = DEFAULT_DT if opts.dt is None else float(opts.dt)
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive time step (s), got {dt!r}")
-    t_end = float(opts.t_end)
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end must be a positive duration (s), got {t_end!r}")
-    n_steps = int(round(t_end / dt))
-    if abs(n_steps * dt - t_end) > 1e-9 * t_end or n_steps < 1:
-        raise ValueError(f"t_end ({t_end}) must be a multiple of dt ({dt})")
-    if n_steps > MAX_STEPS:
-        raise ValueError(f"t_end / dt = {n_steps:,} steps is above the limit of {MAX_STEPS:,} steps per rollout (memory)")
-
-    def multiple(name, value, allow_zero=False):
-        if value is None:
-            return 0
-        m = float(value) / dt
-        if not (math.isfinite(m) and m >= (0 if allow_zero else 1 - 1e-9) and abs(m - round(m)) < 1e-6):
-            raise ValueError(f"{name} ({value!r}) must be a {'' if allow_zero else 'positive '}multiple of dt ({dt})")
-        return int(round(m))
-
-    sample_every = multiple("sample_dt", opts.sample_dt) or 1
-    hold_every = multiple("control_period", opts.control_period)
     sensor = Sensor.make(opts.sensor)
-    delay = multiple("sensor.delay", sensor.delay, allow_zero=True)
-    if not sensor.ideal and hold_every == 0:
-        raise ValueError(f"sensor noise and delay ({sensor}) need a sampled controller: pass control_period (s, a multiple of dt)")
     actuators = _actuators(opts.actuator, None)
-    for act in actuators:
-        if act.time_constant and act.time_constant < dt * (1 - 1e-9):
-            raise ValueError(f"actuator time_constant ({act.time_constant} s) must be 0 or >= dt ({dt} s); use a smaller dt for a faster actuator")
+    sp = plan_steps(opts.t_end, opts.dt, sample_dt=opts.sample_dt, control_period=opts.control_period, sensor=sensor, time_constants=[a.time_constant for a in actuators])
+    dt, n_steps, sample_every, hold_every, delay = sp.dt, sp.n_steps, sp.sample_every, sp.hold_every, sp.delay
     start = opts.start
     const = mission.constant
     times = np.zeros(1) if const else np.arange(2 * n_steps + 1) * (0.5 * dt)

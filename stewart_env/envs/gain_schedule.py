@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -10,7 +9,7 @@ from gymnasium import spaces
 
 from ..cost import RunningCost
 from ..gains import _gains_of_valid_action
-from ..simulator import ObsSpec, Rollout, observe_legs
+from ..simulator import DEFAULT_DT, ObsSpec, Rollout, multiple_of_dt, observe_legs
 from .base import StewartTaskEnv, check_action
 
 __all__ = ["StewartGainScheduleEnv"]
@@ -72,14 +71,12 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         if control_interval is None:  # 10 ms on Table I, scaled with the machine's times
             control_interval = 0.01 * self.task.time_scale
         self._rate_time = RATE_TIME * self.task.time_scale
-        dt = self.task.dt or 1e-3
-        ratio = float(control_interval) / dt if math.isfinite(float(control_interval)) else math.nan
-        if not (ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
-            raise ValueError(f"control_interval ({control_interval!r}) must be a positive multiple of dt ({dt})")
+        dt = self.task.dt or DEFAULT_DT
+        steps = multiple_of_dt("control_interval", float(control_interval), dt)  # the simulator's one check
         if float(control_interval) > self.task.t_end * (1 + 1e-12):
             raise ValueError(f"control_interval ({control_interval} s) is longer than the horizon ({self.task.t_end} s)")
         self.control_interval = float(control_interval)
-        self._steps_per_action = int(round(ratio))
+        self._steps_per_action = steps
         self.action_space = spaces.Box(-1.0, 1.0, (12,), np.float32)
         nf = self.task.n_features
         low = np.concatenate([np.full(12, -OBS_CLIP), [0.0], np.full(nf, -1.0)]).astype(np.float32)

@@ -28,7 +28,7 @@ from ..actuators import IDEAL_ACTUATOR, Actuator, Sensor, preset
 from ..gains import GainBox
 from ..machine import Machine, load_machine
 from ..model import GEOMETRIES, StewartModel
-from ..simulator import DEFAULT_DT, MAX_STEPS
+from ..simulator import DEFAULT_DT, plan_steps
 
 __all__ = ["TaskConfig", "Episode", "gain_box_for", "MAX_PAYLOAD", "task_features", "N_TASK_FEATURES", "CIRCLE_STARTS", "RANDOMISABLE"]
 
@@ -288,24 +288,15 @@ class TaskConfig:
         if self.dt is not None:
             finite("dt", self.dt, 0.0, 0.01, strict=True)
         dt = DEFAULT_DT if self.dt is None else float(self.dt)
-        n = self.t_end / dt
-        if abs(n - round(n)) > 1e-9 * max(n, 1.0):
-            what = "the horizon" + self._origin("horizon") if self.horizon is not None or self.mission != "circle" else "the horizon (default: circle_period)" + self._origin("circle_period")
-            raise ValueError(f"{what} ({self.t_end} s) must be a multiple of dt ({dt} s{self._origin('dt')})")
-        if round(n) > MAX_STEPS:
-            raise ValueError(f"horizon / dt = {round(n):,} steps is above the limit of {MAX_STEPS:,} steps per rollout (memory); use a larger dt or a shorter horizon")
         if self.control_period is not None:
             finite("control_period", self.control_period, 0.0, self.t_end, strict=True)
-            r = float(self.control_period) / dt
-            if abs(r - round(r)) > 1e-6 or round(r) < 1:
-                raise ValueError(f"control_period ({self.control_period} s{self._origin('control_period')}) must be a positive multiple of dt ({dt} s{self._origin('dt')})")
-        if not self.sensor.ideal and self.control_period is None:
-            where = self._origin("sensor")
-            hint = " or a [controller] control_period in the machine file (stewart-tune: --control-period)" if where else ""
-            raise ValueError(f"sensor noise and delay ({self.sensor}{where}) need a sampled controller: pass control_period (s){hint}")
-        r = self.sensor.delay / dt
-        if abs(r - round(r)) > 1e-6:
-            raise ValueError(f"sensor delay ({self.sensor.delay} s) must be a multiple of dt ({dt} s)")
+        where = self._origin("sensor")
+        plan_steps(
+            self.t_end, dt, control_period=self.control_period, sensor=self.sensor, time_constants=[self.actuator.time_constant],
+            horizon_name="the horizon" + self._origin("horizon") if self.horizon is not None or self.mission != "circle" else "the horizon (default: circle_period)" + self._origin("circle_period"),
+            origins={"dt": self._origin("dt"), "control_period": self._origin("control_period"), "sensor": where, "actuator": self._origin("actuator"),
+                     "sensor_hint": " or a [controller] control_period in the machine file (stewart-tune: --control-period)" if where else ""},
+        )  # fmt: skip (the simulator's one check of the times, with where each value came from)
         flim = self.actuator.force_limit
         if flim is not None:  # no gain holds a platform whose weight the actuators cannot carry
             top = self.payload if self.payload_range is None else max(self.payload_range)
@@ -316,8 +307,6 @@ class TaskConfig:
                     f"actuator force_limit {flim:.6g} N{self._origin('actuator')} is below the static leg load at home, {F:.6g} N "
                     f"(payload {top:g} kg): no gains can hold the platform; the limit must be at least that"
                 )
-        if 0 < self.actuator.time_constant < dt * (1 - 1e-9):
-            raise ValueError(f"actuator time_constant ({self.actuator.time_constant} s) must be 0 or >= dt ({dt} s)")
         tau_range = (self.randomise or {}).get("time_constant")
         if tau_range is not None and tau_range[1] > 0 and tau_range[0] < dt * (1 - 1e-9):
             # a uniform draw from (low, high) takes every value in between: one in (0, dt) is a lag
