@@ -19,7 +19,6 @@ the generator: a resumed run equals an uninterrupted one.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -134,24 +133,21 @@ class ARS(Tuner):
         ``same_episode`` runs every policy on the episode of the first (one reset seed)."""
         n = len(policies)
         venv = self._venv(evaluator, n)
-        t = time.perf_counter()
-        first = int(evaluator.seed_base + evaluator.episodes)
-        obs, _ = venv.reset(seed=[first] * n if same_episode else first)
-        ret, done = np.zeros(n), np.zeros(n, bool)
-        infos: list[dict] = [{} for _ in range(n)]
-        seen = [obs.copy()]
-        while not done.all():
-            a = np.stack([p.predict(o)[0] for p, o in zip(policies, obs)])
-            obs, r, term, trunc, info = venv.step(a)
-            live = ~done
-            ret[live] += r[live]
-            seen.append(obs[live].copy())
-            end = live & (term | trunc)
-            for i in np.flatnonzero(end):
-                infos[i] = {k: _py(v[i]) for k, v in info.items() if not k.startswith("_") and k != "final_obs"}
-            done |= term | trunc
-        evaluator.sim_time_s += time.perf_counter() - t
-        evaluator.episodes += n
+        with evaluator.own_episodes(n) as first:
+            obs, _ = venv.reset(seed=[first] * n if same_episode else first)
+            ret, done = np.zeros(n), np.zeros(n, bool)
+            infos: list[dict] = [{} for _ in range(n)]
+            seen = [obs.copy()]
+            while not done.all():
+                a = np.stack([p.predict(o)[0] for p, o in zip(policies, obs)])
+                obs, r, term, trunc, info = venv.step(a)
+                live = ~done
+                ret[live] += r[live]
+                seen.append(obs[live].copy())
+                end = live & (term | trunc)
+                for i in np.flatnonzero(end):
+                    infos[i] = {k: _py(v[i]) for k, v in info.items() if not k.startswith("_") and k != "final_obs"}
+                done |= term | trunc
         return ret, infos, np.concatenate(seen)
 
     def _obs_dim(self, evaluator) -> int:

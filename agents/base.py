@@ -208,8 +208,7 @@ class Tuner:
             state = ck.load_state(checkpoint, RunState)
             if budget < state.episodes:
                 raise ValueError(f"cannot resume {checkpoint} with budget {budget}: the run has already used {state.episodes} episodes")
-            evaluator.episodes = state.episodes
-            evaluator.sim_time_s = state.sim_time_s
+            evaluator.set_counters(state.episodes, state.sim_time_s)
             state.done = False
         if state is None:
             state = RunState(algo=self.init_state(seed, budget))

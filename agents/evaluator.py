@@ -8,9 +8,10 @@ on the backend, the batch split or the number of workers.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -178,6 +179,28 @@ class Evaluator:
                     ray.init(num_cpus=self.num_workers or 2, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
             self._remote = ray.remote(evaluate_chunk)
         return self._remote
+
+    # ---- the run's episode and simulation-time counters: only the evaluator changes them
+    @contextlib.contextmanager
+    def own_episodes(self, n: int) -> Iterator[int]:
+        """Count ``n`` episodes that a tuner runs itself (a policy's rollouts, an env it drives):
+        yields the reset seed of the first (the run's next episode seed); the wall time inside
+        counts as simulation time."""
+        t = time.perf_counter()
+        yield int(self.seed_base + self.episodes)
+        self.sim_time_s += time.perf_counter() - t
+        self.episodes += int(n)
+
+    def add_sim_time(self, seconds: float) -> None:
+        """Simulation time spent outside :meth:`evaluate` (a learner's own environment steps)."""
+        self.sim_time_s += float(seconds)
+
+    def set_counters(self, episodes: int, sim_time_s: float | None = None) -> None:
+        """Put the counters where a run stands (a resumed checkpoint, a learner that counts its
+        episodes as it collects them, another evaluator of the same run)."""
+        self.episodes = int(episodes)
+        if sim_time_s is not None:
+            self.sim_time_s = float(sim_time_s)
 
     def evaluate(self, actions: Sequence[Sequence[float]] | np.ndarray) -> tuple[np.ndarray, list[dict]]:
         """Costs (n,) and infos of a batch of actions (n, 12), as episodes ``episodes..episodes+n-1``."""

@@ -204,14 +204,14 @@ class PPOTuner(Tuner):
 
         sim0 = ps.sim_time_s
         ps.learn(per_update, Collect())
-        evaluator.sim_time_s += ps.sim_time_s - sim0
+        evaluator.add_sim_time(ps.sim_time_s - sim0)
         if costs:
             c = np.asarray(costs)
             i = int(np.argmin(c))
             if c[i] < ps.best_sampled[0]:
                 ps.best_sampled = (float(c[i]), actions[i].tolist())
             state.record(c, np.asarray(actions), infos, state.wall_time_s)
-        evaluator.episodes = state.episodes
+        evaluator.set_counters(state.episodes)
 
     def snapshot(self, state: RunState, evaluator) -> dict | None:
         """The deterministic policy's action for the task (what ``finalize`` would return now)."""

@@ -135,7 +135,7 @@ class ResidualARS(ARS):
         if getattr(self, "_pd_cache", (None,))[0] != key:
             self._pd_cache = (key, Evaluator("StewartPD-v1", kw, seed=evaluator.seed))
         pd = self._pd_cache[1]
-        pd.episodes, pd.sim_time_s = evaluator.episodes, evaluator.sim_time_s
+        pd.set_counters(evaluator.episodes, evaluator.sim_time_s)
         return pd
 
     def _base_generation(self, state: RunState, evaluator, budget: int) -> None:
@@ -147,7 +147,7 @@ class ResidualARS(ARS):
             return
         pd = self._pd_evaluator(evaluator)
         costs, infos = pd.evaluate(np.clip(X, -1.0, 1.0))
-        evaluator.episodes, evaluator.sim_time_s = pd.episodes, pd.sim_time_s
+        evaluator.set_counters(pd.episodes, pd.sim_time_s)
         state.record(costs, np.clip(X, -1.0, 1.0), infos, state.wall_time_s)
         st.cma.tell(X, costs)
         if state.episodes >= st.base_budget:

@@ -13,7 +13,6 @@ schedule (``extra["schedule"]``); its ``kp``/``kd`` are the time-weighted geomet
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -132,10 +131,8 @@ class CMAESSchedule(AskTellTuner):
 
     def score(self, actions: np.ndarray, evaluator) -> tuple[np.ndarray, list[dict]]:
         n, P = len(actions), int(self.config["phases"])
-        t = time.perf_counter()
-        costs, infos = self._scorer(evaluator).score(actions.reshape(n, P, 12), evaluator.seed_base + evaluator.episodes)
-        evaluator.sim_time_s += time.perf_counter() - t
-        evaluator.episodes += n
+        with evaluator.own_episodes(n) as first:
+            costs, infos = self._scorer(evaluator).score(actions.reshape(n, P, 12), first)
         return costs, infos
 
     def __getstate__(self):  # the env cache does not travel with checkpoints

@@ -240,3 +240,12 @@ def test_artifact_of_reads_new_and_earlier_results():
     assert isinstance(g, Gains) and g.action.dtype == np.float32
     np.testing.assert_array_equal(g.action, np.full(12, 0.25, np.float32))
     assert artifact_of({**gains, "artifact": {"kind": "linear", "M": [[0.0]]}}) == {"kind": "linear", "M": [[0.0]]}
+
+
+def test_only_the_evaluator_moves_the_episode_and_time_counters():
+    counters = re.compile(r"\b(?:evaluator|pd|ev)\.(?:episodes|sim_time_s)\s*(?:\+|-)?=(?!=)")
+    for name, path in _modules().items():
+        if name == "agents.evaluator":
+            continue
+        hit = counters.search(path.read_text())
+        assert hit is None, f"{path} changes an evaluator's counter itself: {hit.group()}"
