@@ -73,6 +73,13 @@ class TunerSpec:
             raise ImportError(f"tuner {self.name!r} needs {e.name or mod}, which is not installed{hint}") from e
         return obj
 
+    def load_artifact(self, result: dict, run_dir: str | None = None):
+        """What a run of this tuner delivered (its ``result.json`` and run directory): the
+        :class:`~agents.policy.Gains` or the :class:`~agents.policy.Policy`."""
+        from .policy import artifact_of, load_artifact
+
+        return load_artifact(artifact_of(result, run_dir), run_dir)
+
     def make(self, config: dict | None = None):
         """The tuner with options ``config`` (a :class:`~agents.base.Tuner`)."""
         factory = self.load()

@@ -7,7 +7,9 @@ from __future__ import annotations
 import json
 import os
 import platform
-from dataclasses import asdict
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +19,79 @@ from . import stats
 from .suite import METRICS, SUITE_AGGREGATE, suite_for
 from .profile import Profile, _is_fixed, _spec
 from .scoring import read_run_json
+
+
+class _Record(Mapping):
+    """A typed record that also reads as the JSON mapping it is written as (``record["key"]``,
+    ``record.get``), so code and files written against the JSON keep working."""
+
+    _optional: tuple[str, ...] = ()
+
+    def _keys(self) -> list[str]:
+        return [f.name for f in fields(self) if not (f.name in self._optional and getattr(self, f.name) is None)]
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return iter(self._keys())
+
+    def __len__(self) -> int:
+        return len(self._keys())
+
+    def to_dict(self) -> dict:
+        """The plain JSON data, keys in the order of the fields (the order of ``leaderboard.json``)."""
+        return {k: (v.to_dict() if isinstance(v, _Record) else [x.to_dict() for x in v] if k == "entries" else v) for k, v in ((k, getattr(self, k)) for k in self._keys())}
+
+
+@dataclass(frozen=True, eq=False)
+class BoardEntry(_Record):
+    """One entry of the board: how it was made (``kind``, ``returns``, ``budget``), its training
+    and held-out estimates with CIs (``{"iqm" | "median" | "mean": {"value", "ci_low", "ci_high"}}``),
+    the per-group IQMs, static sag, failures, costs in episodes and time, per-mission medians,
+    and for a learner its anytime scores and sample-efficiency curve; ``rank`` on the board."""
+
+    entry: str
+    kind: str
+    returns: str
+    n_runs: int
+    training_cost: dict
+    heldout_normalised: dict
+    groups: dict
+    static_sag: float | None
+    all_normalised: dict
+    failures: int
+    budget: int
+    episodes_used: float
+    wall_time_s: float
+    sim_time_s: float
+    overhead_s: float
+    simulated_s: float
+    per_mission: dict
+    anytime: dict | None = None
+    curve: dict | None = None
+    rank: int = 0
+    _optional = ("anytime", "curve")
+
+
+@dataclass(frozen=True, eq=False)
+class Board(_Record):
+    """The leaderboard as one typed result (``leaderboard.json`` is its :meth:`to_dict`): the
+    fixed-target ERT, the profile, the machine, the package versions, the held-out missions with
+    their reference costs, the ranked :class:`BoardEntry` s, the probability of improvement of the
+    top entry over each other, every (run, mission) score and the protocol."""
+
+    fixed_target: dict
+    profile: dict
+    machine: dict
+    versions: dict
+    missions: list
+    entries: list
+    probability_of_improvement: dict
+    runs: list
+    protocol: dict
 
 
 def _versions() -> dict:
@@ -124,8 +199,8 @@ def _fixed_target(profile: Profile, runs: dict[str, list[dict]]) -> dict:
                           "when its best cost so far (best sampled episode, for policy learners) is at or below it"}  # fmt: skip
 
 
-def build_leaderboard(profile: Profile, runs_root: str) -> dict:
-    """Everything the outputs show: per-run scores, aggregates with CIs, curves, the profile."""
+def build_leaderboard(profile: Profile, runs_root: str) -> Board:
+    """Everything the outputs show (a :class:`Board`): per-run scores, aggregates with CIs, curves, the profile."""
     suite = suite_for(profile.suite, profile.machine)
     names = [n for n, _, _ in suite]
     groups = {n: g for n, g, _ in suite}
@@ -183,8 +258,7 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
             e["curve"] = {"episodes": grid[ok].tolist(), **stats.curve_iqm(curves[:, ok], reps=min(reps, 1000))}
         entries.append(e)
     entries.sort(key=lambda e: (e["heldout_normalised"]["iqm"]["value"], e["entry"]))
-    for rank, e in enumerate(entries, 1):
-        e["rank"] = rank
+    entries = [BoardEntry(**e, rank=rank) for rank, e in enumerate(entries, 1)]
     top = entries[0]["entry"]
     poi = {
         e["entry"]: stats.probability_of_improvement(mats[top][:, 1:], mats[e["entry"]][:, 1:], reps=profile.bootstrap_reps)
@@ -200,7 +274,7 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
     ]  # fmt: skip
     fixed_target = _fixed_target(profile, runs)
     weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
-    return {
+    return Board(**{
         "fixed_target": fixed_target,
         "profile": asdict(profile),
         "machine": {"name": mach.name, "file": mach.path, "parameters": dict(mach.summary())},
@@ -224,4 +298,4 @@ def build_leaderboard(profile: Profile, runs_root: str) -> dict:
             "sources": TaskConfig.build(**profile.train_env).sources,
             "ci": "95 % stratified percentile bootstrap over runs",
         },
-    }
+    })

@@ -16,7 +16,7 @@ profile schema), :mod:`evaluation.scoring` (scoring a run, one job, staleness),
 
 from __future__ import annotations
 
-from .board import build_leaderboard, heldout_estimates, random_median_cost, static_sag
+from .board import Board, BoardEntry, build_leaderboard, heldout_estimates, random_median_cost, static_sag
 from .jobs import JobFailed, board_profile_name, run_profile
 from .profile import PROFILE_DIR, Profile, load_profile, shipped_profiles
 from .report import CSV_FIELDS, leaderboard_csv, leaderboard_markdown, write_outputs
@@ -25,7 +25,7 @@ from .scoring import anytime_scores, read_run_json, run_job, score_entry, stale_
 __all__ = [
     "Profile", "load_profile", "shipped_profiles", "run_profile", "score_entry", "anytime_scores", "build_leaderboard", "PROFILE_DIR",
     "JobFailed", "stale_reason", "run_job", "read_run_json", "board_profile_name", "heldout_estimates", "static_sag",
-    "random_median_cost", "leaderboard_markdown", "leaderboard_csv", "write_outputs", "CSV_FIELDS",
+    "random_median_cost", "Board", "BoardEntry", "leaderboard_markdown", "leaderboard_csv", "write_outputs", "CSV_FIELDS",
 ]  # fmt: skip
 
 

@@ -126,7 +126,7 @@ def leaderboard_csv(board: dict) -> str:
 def write_outputs(board: dict, out: str, *, figures: bool = True, runs_root: str | None = None) -> None:
     os.makedirs(out, exist_ok=True)
     atomic_write(os.path.join(out, "leaderboard.md"), leaderboard_markdown(board).encode())
-    atomic_json(os.path.join(out, "leaderboard.json"), board)
+    atomic_json(os.path.join(out, "leaderboard.json"), board.to_dict() if hasattr(board, "to_dict") else board)
     atomic_write(os.path.join(out, "leaderboard.csv"), leaderboard_csv(board).encode())
     if figures:
         from .figures import leaderboard_figures

@@ -22,6 +22,7 @@ def score_entry(result: dict, run_dir: str, suite: str = "paper", policy=None) -
     seed ``j`` (its payload, randomised machine and sensor noise are then the same for every
     entry). ``policy`` (an artifact's :class:`~agents.policy.Gains` or policy, or anything with
     SB3's ``predict``) overrides what the result delivers."""
+    from agents import registry
     from agents.policy import Gains, artifact_of, load_artifact
     from stewart_env import StewartGainScheduleEnv, StewartPDEnv
 
@@ -29,7 +30,12 @@ def score_entry(result: dict, run_dir: str, suite: str = "paper", policy=None) -
     # the training task's objective (and circle start) apply to every mission of the suite
     common = {k: v for k, v in (result.get("env_kwargs") or {}).items() if k in SHARED_TASK_KEYS}
     missions = suite_for(suite, (result.get("env_kwargs") or {}).get("machine"))
-    delivered = load_artifact(artifact_of(result, run_dir), run_dir) if policy is None else policy
+    if policy is not None:
+        delivered = policy
+    elif result.get("agent") in registry.names():  # the tuner's spec loads what it delivers
+        delivered = registry.get(result["agent"]).load_artifact(result, run_dir)
+    else:  # a run of a tuner no longer installed: its artifact is plain data
+        delivered = load_artifact(artifact_of(result, run_dir), run_dir)
     if not isinstance(delivered, Gains):
         ci = (result.get("env_kwargs") or {}).get("control_interval")
         for j, (name, _, kw) in enumerate(missions):
