@@ -22,6 +22,8 @@ import subprocess
 import sys
 import time
 
+from stewart_env.io import atomic_json
+
 _WORKER = r"""
 import sys, time, json
 sys.path.insert(0, sys.argv[1])
@@ -142,10 +144,7 @@ def main() -> None:
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "summary": summary, "per_round": rounds,
     }  # fmt: skip
-    tmp = args.out + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tmp, args.out)
+    atomic_json(args.out, out)
 
 
 if __name__ == "__main__":

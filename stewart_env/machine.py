@@ -44,7 +44,7 @@ import numpy as np
 from .actuators import Actuator, Sensor
 from .files import FORMAT, MachineFileError, check_format, dumps_toml, loads_toml, read_toml
 from .gains import TABLE1_BOX, GainBox
-from .model import DENSITY_RANGE, JOINT_RADIUS_RANGE, MAX_LEG_LENGTH, MAX_PAYLOAD_RATIO, MODEL_FIELDS, StewartModel, check_plausible, model_from_dict, model_to_dict
+from .model import DENSITY_RANGE, JOINT_RADIUS_RANGE, MAX_LEG_LENGTH, MAX_PAYLOAD_RATIO, MODEL_FIELDS, StewartModel, check_plausible, model_from_dict, model_of_tables, model_to_dict
 
 __all__ = [
     "FORMAT",
@@ -142,13 +142,7 @@ class Machine:
         for k in ("description", "source"):
             if k in d and not isinstance(d[k], str):
                 raise MachineFileError(f"{where}: {k} must be a string, got {d[k]!r}")
-        if "machine" not in d:
-            raise MachineFileError(f"{where}: no [machine] table")
-        model = model_from_dict(d["machine"], where=f"{where} [machine]")
-        try:
-            check_plausible(model)
-        except ValueError as e:
-            raise MachineFileError(f"{where} [machine]: {e}") from None
+        model = model_of_tables(d, where)
         explicit = tuple(k for k in ("gains", "actuator", "sensor", "controller", "task", "requirements") if k in d)
         gains = _table(d, "gains", GAIN_KEYS, where)
         try:

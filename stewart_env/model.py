@@ -278,14 +278,7 @@ class StewartModel:
         where = f"machine file {os.fspath(path)}"
         d = read_toml(path)
         check_format(d, where)
-        if "machine" not in d:
-            raise MachineFileError(f"{where}: no [machine] table")
-        model = model_from_dict(d["machine"], where=f"{where} [machine]")
-        try:
-            check_plausible(model)
-        except ValueError as e:
-            raise MachineFileError(f"{where} [machine]: {e}") from None
-        return model
+        return model_of_tables(d, where)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field as plain numbers (:meth:`from_dict` gives back the same model)."""
@@ -529,6 +522,19 @@ def _has_non_number(v: Any) -> bool:
     if isinstance(v, list):
         return any(_has_non_number(x) for x in v)
     return isinstance(v, bool) or not isinstance(v, (int, float))
+
+
+def model_of_tables(d: Mapping[str, Any], where: str) -> StewartModel:
+    """The model of a machine file's parsed tables: its ``[machine]`` table (:func:`model_from_dict`),
+    checked for plausible sizes and densities (:func:`check_plausible`); errors name ``where``."""
+    if "machine" not in d:
+        raise MachineFileError(f"{where}: no [machine] table")
+    model = model_from_dict(d["machine"], where=f"{where} [machine]")
+    try:
+        check_plausible(model)
+    except ValueError as e:
+        raise MachineFileError(f"{where} [machine]: {e}") from None
+    return model
 
 
 def model_to_dict(model: StewartModel) -> dict[str, Any]:
