@@ -43,6 +43,9 @@ from .cost import (  # noqa: E402
 )
 from .simulator import (  # noqa: E402
     DEFAULT_DT,
+    Rollout,
+    RolloutBatch,
+    SimOptions,
     Trajectory,
     hold_equilibrium,
     simulate,
@@ -51,7 +54,7 @@ from .simulator import (  # noqa: E402
 
 __all__ += [
     "missions", "PAPER_WEIGHTS", "CostWeights", "cost_terms", "episode_cost", "step_cost", "OBJECTIVES", "DEFAULT_OBJECTIVE",
-    "DEFAULT_DT", "Trajectory", "hold_equilibrium", "simulate", "simulate_batch",
+    "DEFAULT_DT", "Trajectory", "hold_equilibrium", "simulate", "simulate_batch", "SimOptions", "Rollout", "RolloutBatch",
 ]  # fmt: skip
 
 from .envs import (  # noqa: E402
