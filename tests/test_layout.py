@@ -249,3 +249,56 @@ def test_only_the_evaluator_moves_the_episode_and_time_counters():
             continue
         hit = counters.search(path.read_text())
         assert hit is None, f"{path} changes an evaluator's counter itself: {hit.group()}"
+
+
+# ---------------------------------------------------------------------------- one definition each
+def test_settling_time_is_the_kernels_definition(table1):
+    """stewart-tune's per-leg settling time and the cost's settling time are one function: on a
+    response recorded at every step, simulator.settling_time of the legs equals the metric."""
+    from stewart_env.simulator import settling_time
+
+    for kp, kd in ((PAPER_GAINS[0], PAPER_GAINS[1]), (2e5, 3e3), (1e6, 1e5)):
+        tr = simulate(table1, kp, kd, missions.leg_step(table1, 0.1), t_end=1.0)
+        A = tr.metrics["step_size"]
+        assert settling_time(tr.L, tr.t[1], A) == tr.metrics["settling_time_raw"]
+        assert settling_time(tr.L[:, :1], tr.t[1], A) <= tr.metrics["settling_time_raw"]  # one leg settles no later than all six
+
+
+def test_one_action_validator_for_single_and_batched_actions():
+    from stewart_env.gains import action_to_gains, check_action
+
+    a, clipped = check_action(np.full(12, 0.5, np.float32))
+    assert a.dtype == np.float64 and clipped is False
+    batch = np.zeros((3, 12))
+    batch[1, 4] = 1.5
+    a, rows = check_action(batch, (3, 12), name="actions")
+    assert rows.tolist() == [False, True, False] and a[1, 4] == 1.0
+    batch[2, 7] = np.nan
+    with pytest.raises(ValueError, match=r"actions must be finite; actions\[2, 7\] = nan"):
+        check_action(batch, (3, 12), name="actions")
+    with pytest.raises(ValueError, match=r"action must lie in \[-1, 1\]; action\[1, 4\] = 1.5"):
+        action_to_gains(np.where(np.isnan(batch), 0.0, batch))
+    with pytest.raises(ValueError, match=r"action must have shape \(12,\), got \(11,\)"):
+        check_action(np.zeros(11))
+    with pytest.raises(ValueError, match="action must be real numbers"):
+        check_action(np.array(["a"] * 12))
+
+
+def test_the_times_are_checked_in_one_place(table1):
+    from stewart_env.simulator import plan_steps
+
+    p = plan_steps(1.0, 1e-3, sample_dt=0.01, control_period=0.002, sensor={"delay": 0.003})
+    assert (p.n_steps, p.sample_every, p.hold_every, p.delay) == (1000, 10, 2, 3)
+    with pytest.raises(ValueError, match=r"control_period \(0.0015 s\) must be a positive multiple of dt \(0.001 s\)"):
+        plan_steps(1.0, 1e-3, control_period=0.0015)
+    with pytest.raises(ValueError, match="need a sampled controller"):
+        plan_steps(1.0, 1e-3, sensor={"length_noise": 1e-6})
+    with pytest.raises(ValueError, match=r"time_constant \(0.0005 s\) must be 0 or >= dt"):
+        plan_steps(1.0, 1e-3, time_constants=[5e-4])
+    # the simulator and the environments refuse the same value with the same check
+    with pytest.raises(ValueError, match=r"control_period \(0.0015 s\) must be a positive multiple of dt"):
+        simulate(table1, 1e5, 1e4, missions.leg_step(table1, 0.1), t_end=0.1, control_period=0.0015)
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"control_period \(0.0015 s\) must be a positive multiple of dt"):
+        gym.make("StewartPD-v1", control_period=0.0015)
