@@ -32,6 +32,13 @@ from .evaluator import _freeze, _py
 __all__ = ["ARS", "LinearPolicy"]
 
 
+def _env_info(info: dict, i: int) -> dict:
+    """Env ``i``'s info out of a vector env's batched info (Gymnasium's layout: an array per key,
+    a ``_key`` mask beside it, and a dict of such arrays for a dict-valued key, as
+    ``SyncVectorEnv`` gives under a training distribution)."""
+    return {k: (_env_info(v, i) if isinstance(v, dict) else _py(v[i])) for k, v in info.items() if not k.startswith("_") and k != "final_obs"}
+
+
 @register_policy
 class LinearPolicy(Policy):
     """``a = clip(M [(x - mean) / std; 1], -1, 1)``; ``predict`` has SB3's signature."""
@@ -146,7 +153,7 @@ class ARS(Tuner):
                 seen.append(obs[live].copy())
                 end = live & (term | trunc)
                 for i in np.flatnonzero(end):
-                    infos[i] = {k: _py(v[i]) for k, v in info.items() if not k.startswith("_") and k != "final_obs"}
+                    infos[i] = _env_info(info, i)
                 done |= term | trunc
         return ret, infos, np.concatenate(seen)
 

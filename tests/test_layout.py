@@ -302,3 +302,14 @@ def test_the_times_are_checked_in_one_place(table1):
 
     with pytest.raises(ValueError, match=r"control_period \(0.0015 s\) must be a positive multiple of dt"):
         gym.make("StewartPD-v1", control_period=0.0015)
+
+
+def test_ars_reads_a_nested_vector_info():
+    """Under a training distribution the vector env is Gymnasium's SyncVectorEnv, whose batched
+    info holds a dict of arrays for a dict-valued key; ARS once indexed that dict by env number
+    (KeyError: 12, found by the multi-protocol board)."""
+    from agents.ars import _env_info
+
+    info = {"cost": np.array([1.0, 2.0]), "_cost": np.array([True, True]),
+            "sources": {"actuator": np.array(["a", "b"], dtype=object), "_actuator": np.array([True, True])}, "final_obs": np.zeros((2, 3))}  # fmt: skip
+    assert _env_info(info, 1) == {"cost": 2.0, "sources": {"actuator": "b"}}
