@@ -42,6 +42,27 @@ def source_hash(root: "str | os.PathLike | None" = None) -> str:
     return h.hexdigest()[:16]
 
 
+def block_width() -> int:
+    """The rollouts a block of the batch kernel (:mod:`stewart_env._block`) advances at once: the
+    doubles of the CPU's widest vector registers (8 with AVX-512, 4 with AVX2, 2 otherwise) times
+    two, so that each formula fills two vectors, or ``$STEWART_GYM_BLOCK_WIDTH``. It is a
+    compile-time constant of those kernels, and part of :func:`cache_dir`."""
+    env = os.environ.get("STEWART_GYM_BLOCK_WIDTH")
+    if env:
+        try:
+            w = int(env)
+        except ValueError:
+            w = 0
+        if not 1 <= w <= 256:
+            raise ValueError(f"STEWART_GYM_BLOCK_WIDTH must be an integer in [1, 256], got {env!r}")
+        return w
+    import llvmlite.binding as llvm
+
+    features = llvm.get_host_cpu_features()
+    lanes = 8 if features.get("avx512f") else 4 if features.get("avx2") or features.get("avx") else 2
+    return 2 * lanes
+
+
 def cache_dir() -> str:
     import numba
 
@@ -51,7 +72,7 @@ def cache_dir() -> str:
             root = os.path.join(os.environ["NUMBA_CACHE_DIR"], "stewart-gym")
         else:
             root = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "stewart-gym")
-    return os.path.join(root, f"numba-{numba.__version__}-{source_hash()}")
+    return os.path.join(root, f"numba-{numba.__version__}-{source_hash()}-w{block_width()}")
 
 
 @contextlib.contextmanager

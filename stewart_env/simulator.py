@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _block
 from . import _kernel as K
 from ._fast import ActuatorParams, Legs
 from ._kernel import STATUS_DIVERGED, STATUS_NO_HOLD, STATUS_OK, STATUS_SINGULAR, STATUS_STROKE, Noise, ObsSpec, Plan, Recording, Reference, State
@@ -454,10 +455,11 @@ def _run(model, kp, kd, setup, record, payloads=None, actuators=None):
     metrics = np.zeros((N, K.N_METRICS))
     kpar = model.kernel_params()
     machines = kpar._replace(legp=kpar.legp[None], mp=model.platform_mass + payloads, Ip=kpar.Ip[None])
-    K._rollout_batch(
-        x0, Fff, kp, kd, s["ref"], machines, s["plan"]._replace(record=bool(record)), _kernel_actuators(acts, flim, tau),
-        Noise(noiseL, noisedL), centre, rec, metrics,
-    )  # fmt: skip
+    plan, kacts, noise = s["plan"]._replace(record=bool(record)), _kernel_actuators(acts, flim, tau), Noise(noiseL, noisedL)
+    if N == 1:  # the scalar kernel
+        K._rollout_batch(x0, Fff, kp, kd, s["ref"], machines, plan, kacts, noise, centre, rec, metrics)
+    else:  # blocks of rollouts in SIMD lanes, the same numbers
+        _block.rollout_blocks(x0, Fff, kp, kd, s["ref"], machines, plan, kacts is not None, lag, flim, tau, noise, centre, rec, metrics)
     if not start_ok.all():
         K.mark_no_hold(metrics, np.broadcast_to(~start_ok, (N,)))
     return rec, metrics, n_rec
@@ -905,10 +907,16 @@ class RolloutBatch:
         if live.size:
             K1 = np.minimum(self.k + int(k), self.n_steps)
             ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
-            acts = None if ideal else ActuatorParams(self._flim, self._tau)
-            K._advance_many(
-                live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
-            )  # fmt: skip
+            if live.size == 1:  # the scalar kernel
+                acts = None if ideal else ActuatorParams(self._flim, self._tau)
+                K._advance_many(
+                    live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
+                )  # fmt: skip
+            else:  # blocks of rollouts in SIMD lanes, the same numbers
+                _block.advance_blocks(
+                    live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan,
+                    not ideal, bool(np.any(self._tau > 0.0)), self._flim, self._tau, self._noises,
+                )  # fmt: skip
             failed = self.failed[live]
             self.k[live] = np.where(failed, np.rint(K.acc_time(self._states.acc[live]) / self.dt).astype(np.int64), K1[live])
             self._cont[live] = True

@@ -1,0 +1,777 @@
+"""The batch kernel: RK4 rollouts advanced a block of ``WB`` at a time, in structure-of-arrays form.
+
+:func:`stewart_env._kernel._advance` runs one rollout in scalar code. Here the same arithmetic
+runs for a block of ``WB`` rollouts at once: every per-rollout quantity is a row of ``WB`` values
+in one flat work array ``wk`` (row ``r`` holds ``wk[r * WB : (r + 1) * WB]``, the rollout index
+innermost), and every formula is a loop over the block's lanes, which LLVM turns into SIMD
+instructions (8 doubles a vector with AVX-512, 4 with AVX2). ``WB`` is a compile-time constant
+(:func:`stewart_env._jit.block_width`: chosen from the CPU at import, ``STEWART_GYM_BLOCK_WIDTH``
+overrides it), so the rows of ``wk`` lie a known distance apart and the compiler needs no runtime
+alias checks.
+
+The arithmetic is the scalar kernel's, operation for operation in the same order, and with
+``error_model="numpy"`` (a division by zero gives inf in a lane instead of raising), so a rollout
+of a block gives bit for bit the numbers of the scalar kernel: the tests hold ``simulate_batch``
+equal to ``simulate`` exactly. Lanes that have finished, failed or hold no rollout are masked:
+they compute on their frozen state and nothing of theirs is written. A failure inside the
+right-hand side (a singular leg, a mass matrix that is not positive definite) is a flag per lane;
+the outputs the scalar kernel would have written before returning early are copied, and no
+others, so that even a failed rollout's metrics agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._fast import Legs
+from ._jit import block_width
+from ._kernel import (
+    _A_FLEG,
+    _A_FVAL,
+    _A_HPREV,
+    _A_IAE,
+    _A_MK,
+    _A_NEV,
+    _A_NREC,
+    _A_OMAX,
+    _A_OVER,
+    _A_PEAK,
+    _A_PEAKALL,
+    _A_SPREV,
+    _A_STATUS,
+    _A_T,
+    _A_T10,
+    _A_T90,
+    _A_TMAX,
+    _A_TSUM,
+    N_ACC,
+    STATUS_DIVERGED,
+    STATUS_OK,
+    STATUS_SINGULAR,
+    STATUS_STROKE,
+    Recording,
+    State,
+    _finalize,
+    new_accumulator,
+)
+
+WB = block_width()  # lanes a block: a compile-time constant of every kernel below
+
+# ---------------------------------------------------------------------------- rows of the work array
+_NROWS = 0
+
+
+def _rows(n: int) -> int:
+    global _NROWS
+    r = _NROWS
+    _NROWS += n
+    return r
+
+
+_X = _rows(18)  # the state x = [q, qd, F]
+_XS = _rows(18)  # the state the right-hand side evaluates (x, or an RK4 stage)
+_XD = _rows(18)  # its xdot
+_K1, _K2, _K3, _K4 = _rows(18), _rows(18), _rows(18), _rows(18)
+_KP, _KD, _FH = _rows(6), _rows(6), _rows(6)  # gains, held command
+_LR, _DLR, _FF, _HOLD = _rows(6), _rows(6), _rows(6), _rows(1)  # reference, feed-forward, use the held command
+_OL, _ODL, _OF, _OU = _rows(6), _rows(6), _rows(6), _rows(6)  # legs of the evaluated state
+_FAILLEG, _BADM = _rows(1), _rows(1)  # first singular leg (6: none); mass matrix or Euler rates singular
+_LL, _LDL, _LF, _LU = _rows(6), _rows(6), _rows(6), _rows(6)  # the rollout's legs (the Legs record)
+_SF = _rows(6)  # applied forces of the last RK4 stage
+_MP, _IP, _LEGP, _FLIM, _TAU = _rows(1), _rows(9), _rows(60), _rows(1), _rows(1)  # the machine and actuator
+_R, _W, _CS = _rows(9), _rows(3), _rows(4)  # rotation matrix, angular velocity, cos/sin of theta and psi
+_M, _H, _T = _rows(36), _rows(6), _rows(1)  # mass matrix, bias, Cholesky accumulator
+_NROWS_WK = _NROWS
+
+
+@njit(cache=True)
+def work_array() -> np.ndarray:
+    """A block's work array (zeros)."""
+    return np.zeros(_NROWS_WK * WB)
+
+
+# ---------------------------------------------------------------------------- the right-hand side of a block
+@njit(cache=True, error_model="numpy")
+def rhs_block(wk, B, P, g, real, lag):
+    """:func:`stewart_env._fast.closed_loop_rhs` for every lane of ``wk``: from the state rows
+    ``_XS``, the reference ``_LR``, ``_DLR``, feed-forward ``_FF``, gains, held command and
+    ``_HOLD``, the machine rows and the actuator (``real``: saturated at ``_FLIM``; ``lag``:
+    lagged where ``_TAU`` > 0) into ``_XD`` and the legs ``_OL``, ``_ODL``, ``_OF``, ``_OU``. Instead of returning
+    early, it writes the first singular leg into ``_FAILLEG`` (6: none) and a singular mass matrix
+    or Euler-rate map into ``_BADM``; the outputs of a failed lane are then partly meaningless
+    (:func:`_take_rhs` copies only what the scalar kernel writes)."""
+    # rotation, angular velocity (the trigonometric calls are scalar: no vector libm here)
+    for l in range(WB):
+        ph, th, ps = wk[(_XS + 3) * WB + l], wk[(_XS + 4) * WB + l], wk[(_XS + 5) * WB + l]
+        cph, sph = np.cos(ph), np.sin(ph)
+        cth, sth = np.cos(th), np.sin(th)
+        cps, sps = np.cos(ps), np.sin(ps)
+        wk[(_R + 0) * WB + l] = cth * cps
+        wk[(_R + 1) * WB + l] = sph * sth * cps - cph * sps
+        wk[(_R + 2) * WB + l] = cph * sth * cps + sph * sps
+        wk[(_R + 3) * WB + l] = cth * sps
+        wk[(_R + 4) * WB + l] = sph * sth * sps + cph * cps
+        wk[(_R + 5) * WB + l] = cph * sth * sps - sph * cps
+        wk[(_R + 6) * WB + l] = -sth
+        wk[(_R + 7) * WB + l] = sph * cth
+        wk[(_R + 8) * WB + l] = cph * cth
+        phd, thd, psd = wk[(_XS + 9) * WB + l], wk[(_XS + 10) * WB + l], wk[(_XS + 11) * WB + l]
+        wk[(_W + 0) * WB + l] = cth * cps * phd - sps * thd
+        wk[(_W + 1) * WB + l] = cth * sps * phd + cps * thd
+        wk[(_W + 2) * WB + l] = -sth * phd + psd
+        # kept for the Euler-rate map at the end
+        wk[(_CS + 0) * WB + l] = cth
+        wk[(_CS + 1) * WB + l] = sth
+        wk[(_CS + 2) * WB + l] = cps
+        wk[(_CS + 3) * WB + l] = sps
+    gx, gy, gz = g[0], g[1], g[2]
+    # platform inertia in base axes: R Ip R^T, and the bias
+    for l in range(WB):
+        mp = wk[_MP * WB + l]
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    for d in range(3):
+                        s += wk[(_R + 3 * a + c) * WB + l] * wk[(_IP + 3 * c + d) * WB + l] * wk[(_R + 3 * b + d) * WB + l]
+                wk[(_M + 6 * (3 + a) + 3 + b) * WB + l] = s
+        for a in range(3):
+            for b in range(6):
+                wk[(_M + 6 * a + b) * WB + l] = 0.0
+                wk[(_M + 6 * b + a) * WB + l] = 0.0
+            wk[(_M + 6 * a + a) * WB + l] = mp
+        wx, wy, wz = wk[(_W + 0) * WB + l], wk[(_W + 1) * WB + l], wk[(_W + 2) * WB + l]
+        Iwx = wk[(_M + 21) * WB + l] * wx + wk[(_M + 22) * WB + l] * wy + wk[(_M + 23) * WB + l] * wz
+        Iwy = wk[(_M + 27) * WB + l] * wx + wk[(_M + 28) * WB + l] * wy + wk[(_M + 29) * WB + l] * wz
+        Iwz = wk[(_M + 33) * WB + l] * wx + wk[(_M + 34) * WB + l] * wy + wk[(_M + 35) * WB + l] * wz
+        wk[(_H + 0) * WB + l] = -mp * gx
+        wk[(_H + 1) * WB + l] = -mp * gy
+        wk[(_H + 2) * WB + l] = -mp * gz
+        wk[(_H + 3) * WB + l] = wy * Iwz - wz * Iwy
+        wk[(_H + 4) * WB + l] = wz * Iwx - wx * Iwz
+        wk[(_H + 5) * WB + l] = wx * Iwy - wy * Iwx
+        wk[_FAILLEG * WB + l] = 6.0
+    for i in range(6):
+        Bx, By, Bz = B[i, 0], B[i, 1], B[i, 2]
+        Px, Py, Pz = P[i, 0], P[i, 1], P[i, 2]
+        for l in range(WB):
+            R00, R01, R02 = wk[(_R + 0) * WB + l], wk[(_R + 1) * WB + l], wk[(_R + 2) * WB + l]
+            R10, R11, R12 = wk[(_R + 3) * WB + l], wk[(_R + 4) * WB + l], wk[(_R + 5) * WB + l]
+            R20, R21, R22 = wk[(_R + 6) * WB + l], wk[(_R + 7) * WB + l], wk[(_R + 8) * WB + l]
+            wx, wy, wz = wk[(_W + 0) * WB + l], wk[(_W + 1) * WB + l], wk[(_W + 2) * WB + l]
+            x0, x1, x2 = wk[(_XS + 0) * WB + l], wk[(_XS + 1) * WB + l], wk[(_XS + 2) * WB + l]
+            x6, x7, x8 = wk[(_XS + 6) * WB + l], wk[(_XS + 7) * WB + l], wk[(_XS + 8) * WB + l]
+            rx = R00 * Px + R01 * Py + R02 * Pz
+            ry = R10 * Px + R11 * Py + R12 * Pz
+            rz = R20 * Px + R21 * Py + R22 * Pz
+            lx = x0 + rx - Bx
+            ly = x1 + ry - By
+            lz = x2 + rz - Bz
+            ldx = x6 + wy * rz - wz * ry
+            ldy = x7 + wz * rx - wx * rz
+            ldz = x8 + wx * ry - wy * rx
+            kx = wy * (ldz - x8) - wz * (ldy - x7)
+            ky = wz * (ldx - x6) - wx * (ldz - x8)
+            kz = wx * (ldy - x7) - wy * (ldx - x6)
+            rho2 = lx * lx + ly * ly
+            rho = np.sqrt(rho2)
+            L2 = rho2 + lz * lz
+            Li = np.sqrt(L2)
+            if not (rho > 1e-9 * Li) and wk[_FAILLEG * WB + l] == 6.0:
+                wk[_FAILLEG * WB + l] = i
+            ux, uy, uz = lx / Li, ly / Li, lz / Li
+            Ld = ux * ldx + uy * ldy + uz * ldz
+            udx, udy, udz = (ldx - Ld * ux) / Li, (ldy - Ld * uy) / Li, (ldz - Ld * uz) / Li
+            rhod = (lx * ldx + ly * ldy) / rho
+            Gd = (lx * ldy - ly * ldx) / rho2
+            ed = (rho * ldz - lz * rhod) / L2
+            cG, sG = lx / rho, ly / rho
+            wlx, wly, wlz = ed * sG, -ed * cG, Gd
+            Ldd0 = ux * kx + uy * ky + uz * kz + (ldx * ldx + ldy * ldy + ldz * ldz - Ld * Ld) / Li
+            uddx = (kx - Ldd0 * ux - 2.0 * Ld * udx) / Li
+            uddy = (ky - Ldd0 * uy - 2.0 * Ld * udy) / Li
+            uddz = (kz - Ldd0 * uz - 2.0 * Ld * udz) / Li
+            rhodd = (ldx * ldx + ldy * ldy + lx * kx + ly * ky) / rho - rhod * rhod / rho
+            Gdd = (lx * ky - ly * kx) / rho2 - 2.0 * Gd * rhod / rho
+            edd = (rho * kz - lz * rhodd) / L2 - 2.0 * ed * Ld / Li
+            a0x = edd * sG + ed * Gd * cG
+            a0y = -edd * cG + ed * Gd * sG
+            a0z = Gdd
+            lp = (_LEGP + 10 * i) * WB + l
+            ml, dl, mu, du = wk[lp], wk[lp + WB], wk[lp + 5 * WB], wk[lp + 6 * WB]
+            Ia = wk[lp + 2 * WB] + wk[lp + 7 * WB]
+            Iy = wk[lp + 3 * WB] + wk[lp + 8 * WB]
+            Iz = wk[lp + 4 * WB] + wk[lp + 9 * WB]
+            yx, yy = -sG, cG
+            zx, zy, zz = -uz * cG, -uz * sG, ux * cG + uy * sG
+            cl = dl / Li
+            cu = (Li - du) / Li
+            cperp = ml * cl * cl + mu * cu * cu
+            gGx, gGy = -ly / rho2, lx / rho2
+            eEx, eEy, eEz = -lz * lx / (rho * L2), -lz * ly / (rho * L2), rho / L2
+            Izz = Ia * uz * uz + Iz * zz * zz
+            # X = cperp P_perp + m_u u u^T + Izz g g^T + Iy e e^T, term by term as the scalar kernel
+            mc = mu - cperp
+            X00 = (cperp + mc * ux * ux + Izz * gGx * gGx + Iy * eEx * eEx)
+            X01 = (0.0 + mc * ux * uy + Izz * gGx * gGy + Iy * eEx * eEy)
+            X02 = (0.0 + mc * ux * uz + Izz * gGx * 0.0 + Iy * eEx * eEz)
+            X10 = (0.0 + mc * uy * ux + Izz * gGy * gGx + Iy * eEy * eEx)
+            X11 = (cperp + mc * uy * uy + Izz * gGy * gGy + Iy * eEy * eEy)
+            X12 = (0.0 + mc * uy * uz + Izz * gGy * 0.0 + Iy * eEy * eEz)
+            X20 = (0.0 + mc * uz * ux + Izz * 0.0 * gGx + Iy * eEz * eEx)
+            X21 = (0.0 + mc * uz * uy + Izz * 0.0 * gGy + Iy * eEz * eEy)
+            X22 = (cperp + mc * uz * uz + Izz * 0.0 * 0.0 + Iy * eEz * eEz)
+            alx, aly, alz = dl * uddx - gx, dl * uddy - gy, dl * uddz - gz
+            aux = Ldd0 * ux + 2.0 * Ld * udx + (Li - du) * uddx - gx
+            auy = Ldd0 * uy + 2.0 * Ld * udy + (Li - du) * uddy - gy
+            auz = Ldd0 * uz + 2.0 * Ld * udz + (Li - du) * uddz - gz
+            ual = ux * alx + uy * aly + uz * alz
+            uau = ux * aux + uy * auy + uz * auz
+            cx = ml * cl * (alx - ual * ux) + mu * (uau * ux + cu * (aux - uau * ux))
+            cy = ml * cl * (aly - ual * uy) + mu * (uau * uy + cu * (auy - uau * uy))
+            cz = ml * cl * (alz - ual * uz) + mu * (uau * uz + cu * (auz - uau * uz))
+            uw = ux * wlx + uy * wly + uz * wlz
+            yw = yx * wlx + yy * wly
+            zw = zx * wlx + zy * wly + zz * wlz
+            Ilx = Ia * uw * ux + Iy * yw * yx + Iz * zw * zx
+            Ily = Ia * uw * uy + Iy * yw * yy + Iz * zw * zy
+            Ilz = Ia * uw * uz + Iz * zw * zz
+            ua0 = ux * a0x + uy * a0y + uz * a0z
+            ya0 = yx * a0x + yy * a0y
+            za0 = zx * a0x + zy * a0y + zz * a0z
+            tx = Ia * ua0 * ux + Iy * ya0 * yx + Iz * za0 * zx + (wly * Ilz - wlz * Ily)
+            ty = Ia * ua0 * uy + Iy * ya0 * yy + Iz * za0 * zy + (wlz * Ilx - wlx * Ilz)
+            tz = Ia * ua0 * uz + Iz * za0 * zz + (wlx * Ily - wly * Ilx)
+            tA = sG * tx - cG * ty
+            cx += gGx * tz + eEx * tA
+            cy += gGy * tz + eEy * tA
+            cz += eEz * tA
+            wk[(_OL + i) * WB + l] = Li
+            wk[(_ODL + i) * WB + l] = Ld
+            if wk[_HOLD * WB + l] != 0.0:
+                ui = wk[(_FH + i) * WB + l]
+            else:
+                ui = wk[(_KP + i) * WB + l] * (wk[(_LR + i) * WB + l] - Li) + wk[(_KD + i) * WB + l] * (wk[(_DLR + i) * WB + l] - Ld) + wk[(_FF + i) * WB + l]
+            wk[(_OU + i) * WB + l] = ui
+            flim = wk[_FLIM * WB + l]
+            uc = min(max(ui, -flim), flim) if real else ui
+            Fi = uc
+            if lag:
+                tau = wk[_TAU * WB + l]
+                Fs = wk[(_XS + 12 + i) * WB + l]
+                wk[(_XD + 12 + i) * WB + l] = (uc - Fs) / tau
+                if tau > 0.0:
+                    Fi = min(max(Fs, -flim), flim)
+            wk[(_OF + i) * WB + l] = Fi
+            fx = Fi * ux - cx
+            fy = Fi * uy - cy
+            fz = Fi * uz - cz
+            wk[(_H + 0) * WB + l] -= fx
+            wk[(_H + 1) * WB + l] -= fy
+            wk[(_H + 2) * WB + l] -= fz
+            wk[(_H + 3) * WB + l] -= ry * fz - rz * fy
+            wk[(_H + 4) * WB + l] -= rz * fx - rx * fz
+            wk[(_H + 5) * WB + l] -= rx * fy - ry * fx
+            # Y = X [r]x; M += S^T X S (the scalar kernel's order)
+            Y00 = X01 * rz - X02 * ry
+            Y01 = X02 * rx - X00 * rz
+            Y02 = X00 * ry - X01 * rx
+            Y10 = X11 * rz - X12 * ry
+            Y11 = X12 * rx - X10 * rz
+            Y12 = X10 * ry - X11 * rx
+            Y20 = X21 * rz - X22 * ry
+            Y21 = X22 * rx - X20 * rz
+            Y22 = X20 * ry - X21 * rx
+            m = _M * WB + l
+            wk[m + 0 * WB] += X00
+            wk[m + 3 * WB] -= Y00
+            wk[m + 18 * WB] -= Y00
+            wk[m + 1 * WB] += X01
+            wk[m + 4 * WB] -= Y01
+            wk[m + 24 * WB] -= Y01
+            wk[m + 2 * WB] += X02
+            wk[m + 5 * WB] -= Y02
+            wk[m + 30 * WB] -= Y02
+            wk[m + 6 * WB] += X10
+            wk[m + 9 * WB] -= Y10
+            wk[m + 19 * WB] -= Y10
+            wk[m + 7 * WB] += X11
+            wk[m + 10 * WB] -= Y11
+            wk[m + 25 * WB] -= Y11
+            wk[m + 8 * WB] += X12
+            wk[m + 11 * WB] -= Y12
+            wk[m + 31 * WB] -= Y12
+            wk[m + 12 * WB] += X20
+            wk[m + 15 * WB] -= Y20
+            wk[m + 20 * WB] -= Y20
+            wk[m + 13 * WB] += X21
+            wk[m + 16 * WB] -= Y21
+            wk[m + 26 * WB] -= Y21
+            wk[m + 14 * WB] += X22
+            wk[m + 17 * WB] -= Y22
+            wk[m + 32 * WB] -= Y22
+            wk[m + 21 * WB] -= ry * Y20 - rz * Y10
+            wk[m + 27 * WB] -= rz * Y00 - rx * Y20
+            wk[m + 33 * WB] -= rx * Y10 - ry * Y00
+            wk[m + 22 * WB] -= ry * Y21 - rz * Y11
+            wk[m + 28 * WB] -= rz * Y01 - rx * Y21
+            wk[m + 34 * WB] -= rx * Y11 - ry * Y01
+            wk[m + 23 * WB] -= ry * Y22 - rz * Y12
+            wk[m + 29 * WB] -= rz * Y02 - rx * Y22
+            wk[m + 35 * WB] -= rx * Y12 - ry * Y02
+    # solve M v_dot = -h by Cholesky, in place in M (the lower triangle, as the scalar kernel)
+    for l in range(WB):
+        wk[_BADM * WB + l] = 0.0
+    for j in range(6):
+        for l in range(WB):
+            wk[_T * WB + l] = wk[(_M + 7 * j) * WB + l]
+        for k in range(j):
+            for l in range(WB):
+                wk[_T * WB + l] -= wk[(_M + 6 * j + k) * WB + l] * wk[(_M + 6 * j + k) * WB + l]
+        for l in range(WB):
+            s = wk[_T * WB + l]
+            if not (s > 0.0):
+                wk[_BADM * WB + l] = 1.0
+            wk[(_M + 7 * j) * WB + l] = np.sqrt(s)
+        for i2 in range(j + 1, 6):
+            for l in range(WB):
+                wk[_T * WB + l] = wk[(_M + 6 * i2 + j) * WB + l]
+            for k in range(j):
+                for l in range(WB):
+                    wk[_T * WB + l] -= wk[(_M + 6 * i2 + k) * WB + l] * wk[(_M + 6 * j + k) * WB + l]
+            for l in range(WB):
+                wk[(_M + 6 * i2 + j) * WB + l] = wk[_T * WB + l] / wk[(_M + 7 * j) * WB + l]
+    for i2 in range(6):
+        for l in range(WB):
+            wk[_T * WB + l] = -wk[(_H + i2) * WB + l]
+        for k in range(i2):
+            for l in range(WB):
+                wk[_T * WB + l] -= wk[(_M + 6 * i2 + k) * WB + l] * wk[(_H + k) * WB + l]
+        for l in range(WB):
+            wk[(_H + i2) * WB + l] = wk[_T * WB + l] / wk[(_M + 7 * i2) * WB + l]
+    for i2 in range(5, -1, -1):
+        for l in range(WB):
+            wk[_T * WB + l] = wk[(_H + i2) * WB + l]
+        for k in range(i2 + 1, 6):
+            for l in range(WB):
+                wk[_T * WB + l] -= wk[(_M + 6 * k + i2) * WB + l] * wk[(_H + k) * WB + l]
+        for l in range(WB):
+            wk[(_H + i2) * WB + l] = wk[_T * WB + l] / wk[(_M + 7 * i2) * WB + l]
+    # pose accelerations: qdd_ang = E^-1 (alpha - Edot qd_ang)
+    for l in range(WB):
+        cth, sth = wk[(_CS + 0) * WB + l], wk[(_CS + 1) * WB + l]
+        cps, sps = wk[(_CS + 2) * WB + l], wk[(_CS + 3) * WB + l]
+        phd, thd, psd = wk[(_XS + 9) * WB + l], wk[(_XS + 10) * WB + l], wk[(_XS + 11) * WB + l]
+        b0 = wk[(_H + 3) * WB + l] - (phd * (-sth * thd * cps - cth * sps * psd) - thd * cps * psd)
+        b1 = wk[(_H + 4) * WB + l] - (phd * (-sth * thd * sps + cth * cps * psd) - thd * sps * psd)
+        b2 = wk[(_H + 5) * WB + l] - (-phd * cth * thd)
+        if not (abs(cth) > 1e-9):
+            wk[_BADM * WB + l] = 1.0
+        phdd = (cps * b0 + sps * b1) / cth
+        for k in range(6):
+            wk[(_XD + k) * WB + l] = wk[(_XS + 6 + k) * WB + l]
+        wk[(_XD + 6) * WB + l] = wk[(_H + 0) * WB + l]
+        wk[(_XD + 7) * WB + l] = wk[(_H + 1) * WB + l]
+        wk[(_XD + 8) * WB + l] = wk[(_H + 2) * WB + l]
+        wk[(_XD + 9) * WB + l] = phdd
+        wk[(_XD + 10) * WB + l] = -sps * b0 + cps * b1
+        wk[(_XD + 11) * WB + l] = b2 + sth * phdd
+
+
+# ---------------------------------------------------------------------------- what the scalar kernel writes
+@njit(cache=True, error_model="numpy")
+def _take(wk, run, kk, legs_full, lag, st):
+    """After :func:`rhs_block`: for each running lane, copy into the RK4 slope rows ``kk`` and the
+    legs (``_LL``... when ``legs_full``, else the stage forces ``_SF``) what the scalar
+    right-hand side writes before it returns: the legs and the lag rates of the legs before the
+    first singular one, and ``xdot[:12]`` unless it failed. A failure sets ``st[l]``."""
+    for l in range(WB):
+        if not run[l]:
+            continue
+        fl = int(wk[_FAILLEG * WB + l])
+        for i in range(fl):
+            if legs_full:
+                wk[(_LL + i) * WB + l] = wk[(_OL + i) * WB + l]
+                wk[(_LDL + i) * WB + l] = wk[(_ODL + i) * WB + l]
+                wk[(_LU + i) * WB + l] = wk[(_OU + i) * WB + l]
+                wk[(_LF + i) * WB + l] = wk[(_OF + i) * WB + l]
+            else:
+                wk[(_SF + i) * WB + l] = wk[(_OF + i) * WB + l]
+            if lag and wk[_TAU * WB + l] > 0.0:
+                wk[(kk + 12 + i) * WB + l] = wk[(_XD + 12 + i) * WB + l]
+        if fl < 6 or wk[_BADM * WB + l] != 0.0:
+            st[l] = True
+        else:
+            for c in range(12):
+                wk[(kk + c) * WB + l] = wk[(_XD + c) * WB + l]
+
+
+@njit(cache=True)
+def _refs(wk, run, jj, ref, FffN, fr):
+    """The reference rows ``jj[l]`` of each running lane into ``_LR``, ``_DLR``, ``_FF``."""
+    for l in range(WB):
+        if run[l]:
+            j = jj[l]
+            for i in range(6):
+                wk[(_LR + i) * WB + l] = ref.L[j, i]
+                wk[(_DLR + i) * WB + l] = ref.dL[j, i]
+                wk[(_FF + i) * WB + l] = FffN[fr[l], j, i]
+
+
+@njit(cache=True)
+def _stage_state(wk, run, frac, hstep, kk, lag):
+    """``_XS = _X + frac * hstep * kk`` for the running lanes (the lag states only where lagged)."""
+    for l in range(WB):
+        if run[l]:
+            a = frac * hstep[l] if frac != 1.0 else hstep[l]
+            for c in range(12):
+                wk[(_XS + c) * WB + l] = wk[(_X + c) * WB + l] + a * wk[(kk + c) * WB + l]
+            if lag and wk[_TAU * WB + l] > 0.0:
+                for c in range(12, 18):
+                    wk[(_XS + c) * WB + l] = wk[(_X + c) * WB + l] + a * wk[(kk + c) * WB + l]
+
+
+@njit(cache=True)
+def _peaks(wk, run, A, both):
+    """The largest applied |F| of the stage forces ``_SF`` (every stage; ``both``: the midpoint
+    stage, which also counts for the coarse-step peak)."""
+    for l in range(WB):
+        if run[l]:
+            for i in range(6):
+                f = abs(wk[(_SF + i) * WB + l])
+                if both and f > A[_A_PEAK, l]:
+                    A[_A_PEAK, l] = f
+                if f > A[_A_PEAKALL, l]:
+                    A[_A_PEAKALL, l] = f
+
+
+@njit(cache=True, error_model="numpy")
+def advance_block(wk, rows, nl, s0, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises, recs):
+    """:func:`stewart_env._kernel._advance` for the ``nl`` rollouts ``rows[:nl]`` of a batch at
+    once, lane ``l`` rollout ``rows[l]`` (one interval each, from ``K0[n]`` to ``K1[n]``, with
+    ``CONT[n]``): the batch records (``states``, ``legs``, gains ``KP``, ``KD``, feed-forward
+    ``FffN``, ``machines``, actuator arrays ``flim``, ``tau``, ``noises``; per-rollout row ``n``, or
+    row 0 where one is shared) are gathered into the work array ``wk``, advanced, and written back.
+    ``real`` and ``lag``: whether any rollout saturates or lags (``flim`` inf and ``tau`` 0 elsewhere).
+    Records into ``recs`` row ``n`` when ``plan.record``. ``states`` and ``legs`` hold rollout
+    ``n`` in row ``n - s0`` (a block's own buffers, or the batch's with ``s0 = 0``)."""
+    refL, refdL, refpose, const, Aref, dnorm = ref.L, ref.dL, ref.pose, ref.const, ref.A, ref.dnorm
+    dt, sample_every, hold_every, n_fine, n_sub, delay, record = plan.dt, plan.sample_every, plan.hold_every, plan.n_fine, plan.n_sub, plan.delay, plan.record
+    lo, hi = machines.lo, machines.hi
+    use_hold = hold_every > 0
+    noisy = noises.L.shape[1] > 0
+    sensing = use_hold and (delay > 0 or noisy)
+    run = np.zeros(WB, np.bool_)
+    n_of = np.empty(WB, np.int64)
+    fr = np.empty(WB, np.int64)  # the feed-forward's row
+    k = np.empty(WB, np.int64)
+    kstop = np.empty(WB, np.int64)
+    sub = np.zeros(WB, np.int64)
+    n_inner = np.empty(WB, np.int64)
+    hstep = np.empty(WB)
+    t = np.empty(WB)
+    skip = np.zeros(WB, np.bool_)
+    sample = np.zeros(WB, np.bool_)
+    jj = np.empty(WB, np.int64)
+    st = np.zeros(WB, np.bool_)
+    A = np.empty((N_ACC, WB))
+    # ---- gather
+    for l in range(WB):
+        n = rows[l] if l < nl else rows[0]  # a lane without a rollout computes on a copy of lane 0's and is masked
+        n_of[l] = n
+        fr[l] = n if FffN.shape[0] > 1 else 0
+        for c in range(18):
+            wk[(_X + c) * WB + l] = states.x[n - s0, c]
+        for i in range(6):
+            wk[(_KP + i) * WB + l] = KP[n, i]
+            wk[(_KD + i) * WB + l] = KD[n, i]
+            wk[(_FH + i) * WB + l] = states.Fhold[n - s0, i]
+            wk[(_LL + i) * WB + l] = legs.L[n - s0, i]
+            wk[(_LDL + i) * WB + l] = legs.dL[n - s0, i]
+            wk[(_LF + i) * WB + l] = legs.F[n - s0, i]
+            wk[(_LU + i) * WB + l] = legs.U[n - s0, i]
+        mr = n if machines.mp.shape[0] > 1 else 0
+        wk[_MP * WB + l] = machines.mp[mr]
+        ir = n if machines.Ip.shape[0] > 1 else 0
+        for c in range(3):
+            for d in range(3):
+                wk[(_IP + 3 * c + d) * WB + l] = machines.Ip[ir, c, d]
+        lr = n if machines.legp.shape[0] > 1 else 0
+        for i in range(6):
+            for c in range(10):
+                wk[(_LEGP + 10 * i + c) * WB + l] = machines.legp[lr, i, c]
+        wk[_FLIM * WB + l] = flim[n if flim.shape[0] > 1 else 0]
+        wk[_TAU * WB + l] = tau[n if tau.shape[0] > 1 else 0]
+        for s in range(N_ACC):
+            A[s, l] = states.acc[n - s0, s]
+        k[l] = K0[n]
+        kstop[l] = K1[n]
+        run[l] = l < nl and int(A[_A_STATUS, l]) == STATUS_OK
+        n_inner[l] = n_sub if k[l] < n_fine else 1
+        hstep[l] = dt / n_inner[l]
+        t[l] = k[l] * dt
+        skip[l] = CONT[n]
+    while True:
+        any_run = False
+        for l in range(WB):
+            any_run |= run[l]
+        if not any_run:
+            break
+        # ---- evaluate the state at time t (k coarse steps plus sub sub-steps)
+        any_sample = False
+        for l in range(WB):
+            st[l] = False
+            if run[l]:
+                jj[l] = 0 if const else 2 * k[l]
+                sample[l] = use_hold and sub[l] == 0 and k[l] % hold_every == 0
+                any_sample |= sample[l]
+                wk[_HOLD * WB + l] = 1.0 if use_hold and not sample[l] else 0.0
+                for c in range(18):
+                    wk[(_XS + c) * WB + l] = wk[(_X + c) * WB + l]
+        _refs(wk, run, jj, ref, FffN, fr)
+        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        _take(wk, run, _K1, True, lag, st)
+        if any_sample:
+            for l in range(WB):
+                if run[l] and sample[l]:
+                    n = n_of[l]
+                    if sensing:
+                        jm = max(k[l] - delay, 0)
+                        s_i = k[l] // hold_every
+                        nr = n if noises.L.shape[0] > 1 else 0
+                        for i in range(6):
+                            Lm = wk[(_LL + i) * WB + l] if jm == k[l] else states.Lh[n - s0, jm, i]
+                            dLm = wk[(_LDL + i) * WB + l] if jm == k[l] else states.dLh[n - s0, jm, i]
+                            if noisy:
+                                Lm += noises.L[nr, s_i, i]
+                                dLm += noises.dL[nr, s_i, i]
+                            j0 = jj[l]
+                            wk[(_FH + i) * WB + l] = wk[(_KP + i) * WB + l] * (refL[j0, i] - Lm) + wk[(_KD + i) * WB + l] * (refdL[j0, i] - dLm) + FffN[fr[l], j0, i]
+                        wk[_HOLD * WB + l] = 1.0
+                    else:
+                        for i in range(6):
+                            wk[(_FH + i) * WB + l] = wk[(_LU + i) * WB + l]
+            if sensing:
+                rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+                for l in range(WB):
+                    sample[l] = sample[l] and run[l]
+                _take(wk, sample, _K1, True, lag, st)
+        for l in range(WB):
+            if not run[l]:
+                continue
+            if st[l]:
+                A[_A_STATUS, l] = STATUS_SINGULAR
+                run[l] = False
+                continue
+            for i in range(6):
+                f = abs(wk[(_LF + i) * WB + l])
+                if f > A[_A_PEAKALL, l]:
+                    A[_A_PEAKALL, l] = f
+            for i in range(6):
+                Li = wk[(_LL + i) * WB + l]
+                if not (Li >= lo and Li <= hi):
+                    A[_A_STATUS, l] = STATUS_STROKE
+                    A[_A_FLEG, l] = i
+                    A[_A_FVAL, l] = Li
+                    break
+            if A[_A_STATUS, l] != STATUS_OK:
+                run[l] = False
+                continue
+            n = n_of[l]
+            kl = k[l]
+            j0 = jj[l]
+            at_coarse = sub[l] == 0
+            if skip[l]:  # scored at the end of the previous interval
+                skip[l] = False
+            else:
+                A[_A_T, l] = t[l]
+                S = 0.0
+                mk = 0.0
+                ymin = 1e300
+                for i in range(6):
+                    e = (refL[j0, i] - wk[(_LL + i) * WB + l]) / Aref
+                    ae = abs(e)
+                    S += ae
+                    if ae > mk:
+                        mk = ae
+                    if dnorm[i] != 0.0:
+                        y = 1.0 - e / dnorm[i]
+                        if y - 1.0 > A[_A_OVER, l]:
+                            A[_A_OVER, l] = y - 1.0
+                        if y < ymin:
+                            ymin = y
+                    if abs(wk[(_LF + i) * WB + l]) > A[_A_PEAK, l]:
+                        A[_A_PEAK, l] = abs(wk[(_LF + i) * WB + l])
+                A[_A_MK, l] = mk
+                if A[_A_NEV, l] > 0:
+                    A[_A_IAE, l] += 0.5 * A[_A_HPREV, l] * (S + A[_A_SPREV, l])
+                if A[_A_T10, l] < 0.0 and ymin >= 0.1:
+                    A[_A_T10, l] = t[l]
+                if A[_A_T90, l] < 0.0 and ymin >= 0.9:
+                    A[_A_T90, l] = t[l]
+                pe = 0.0
+                for c in range(3):
+                    pe += (refpose[j0, c] - wk[(_X + c) * WB + l]) ** 2
+                oe = max(abs(refpose[j0, 3] - wk[(_X + 3) * WB + l]), abs(refpose[j0, 4] - wk[(_X + 4) * WB + l]), abs(refpose[j0, 5] - wk[(_X + 5) * WB + l]))
+                if pe > A[_A_TMAX, l] * A[_A_TMAX, l]:
+                    A[_A_TMAX, l] = math.sqrt(pe)
+                A[_A_OMAX, l] = max(A[_A_OMAX, l], oe)
+                A[_A_NEV, l] += 1.0
+                A[_A_SPREV, l] = S
+                if at_coarse:
+                    A[_A_TSUM, l] += pe
+                    A[_A_NREC, l] += 1.0
+                    for i in range(6):
+                        states.Lh[n - s0, kl, i] = wk[(_LL + i) * WB + l]
+                        states.dLh[n - s0, kl, i] = wk[(_LDL + i) * WB + l]
+                    states.Ch[n - s0, kl] = A[_A_IAE, l]
+                    if record and kl % sample_every == 0:
+                        ns = kl // sample_every
+                        for c in range(12):
+                            recs.x[n, ns, c] = wk[(_X + c) * WB + l]
+                        for i in range(6):
+                            recs.L[n, ns, i] = wk[(_LL + i) * WB + l]
+                            recs.dL[n, ns, i] = wk[(_LDL + i) * WB + l]
+                            recs.F[n, ns, i] = wk[(_LF + i) * WB + l]
+                            recs.U[n, ns, i] = wk[(_LU + i) * WB + l]
+                            recs.L_ref[n, ns, i] = refL[j0, i]
+                            recs.dL_ref[n, ns, i] = refdL[j0, i]
+                            recs.pose[n, ns, i] = refpose[j0, i]
+            if kl == kstop[l] and at_coarse:
+                run[l] = False
+        any_run = False
+        for l in range(WB):
+            any_run |= run[l]
+        if not any_run:
+            break
+        # ---- one RK4 (sub-)step, the PD law and the actuator evaluated at every stage
+        for l in range(WB):
+            st[l] = False
+            if run[l]:
+                jj[l] = 0 if const else 2 * k[l] + 1
+                wk[_HOLD * WB + l] = 1.0 if use_hold else 0.0
+        _stage_state(wk, run, 0.5, hstep, _K1, lag)
+        _refs(wk, run, jj, ref, FffN, fr)
+        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        _take(wk, run, _K2, False, lag, st)
+        _peaks(wk, run, A, False)
+        _stage_state(wk, run, 0.5, hstep, _K2, lag)
+        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        _take(wk, run, _K3, False, lag, st)
+        _peaks(wk, run, A, True)
+        for l in range(WB):
+            if run[l]:
+                jj[l] = 0 if const else 2 * k[l] + 2
+        _stage_state(wk, run, 1.0, hstep, _K3, lag)
+        _refs(wk, run, jj, ref, FffN, fr)
+        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        _take(wk, run, _K4, False, lag, st)
+        _peaks(wk, run, A, False)
+        for l in range(WB):
+            if not run[l]:
+                continue
+            if st[l]:
+                A[_A_STATUS, l] = STATUS_SINGULAR
+                run[l] = False
+                continue
+            h = hstep[l]
+            nx = 18 if lag and wk[_TAU * WB + l] > 0.0 else 12
+            bad = False
+            for c in range(nx):
+                r = (_X + c) * WB + l
+                wk[r] += h / 6.0 * (wk[(_K1 + c) * WB + l] + 2.0 * wk[(_K2 + c) * WB + l] + 2.0 * wk[(_K3 + c) * WB + l] + wk[(_K4 + c) * WB + l])
+                if not np.isfinite(wk[r]):
+                    bad = True
+            if bad or abs(wk[(_X + 4) * WB + l]) > 1.4 or abs(wk[(_X + 3) * WB + l]) > 1.4:
+                A[_A_STATUS, l] = STATUS_DIVERGED
+                run[l] = False
+                continue
+            A[_A_HPREV, l] = h
+            sub[l] += 1
+            if sub[l] >= n_inner[l]:
+                sub[l] = 0
+                k[l] += 1
+                n_inner[l] = n_sub if k[l] < n_fine else 1
+                hstep[l] = dt / n_inner[l]
+                t[l] = k[l] * dt
+            else:
+                t[l] = k[l] * dt + sub[l] * hstep[l]
+    # ---- write back
+    for l in range(nl):
+        n = n_of[l]
+        for c in range(18):
+            states.x[n - s0, c] = wk[(_X + c) * WB + l]
+        for i in range(6):
+            states.Fhold[n - s0, i] = wk[(_FH + i) * WB + l]
+            legs.L[n - s0, i] = wk[(_LL + i) * WB + l]
+            legs.dL[n - s0, i] = wk[(_LDL + i) * WB + l]
+            legs.F[n - s0, i] = wk[(_LF + i) * WB + l]
+            legs.U[n - s0, i] = wk[(_LU + i) * WB + l]
+        for s in range(N_ACC):
+            states.acc[n - s0, s] = A[s, l]
+
+
+# ---------------------------------------------------------------------------- batches, block by block
+@njit(cache=True)
+def _no_recordings() -> Recording:
+    """A batch :class:`~stewart_env._kernel.Recording` of one-row buffers, for rollouts that do not record."""
+    z = np.zeros((1, 1, 6))
+    return Recording(np.zeros((1, 1, 12)), z, z, z, z, z, z, z)
+
+
+@njit(cache=True)
+def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics):
+    """Rollouts ``n0 .. n0 + WB - 1`` (those that exist) of :func:`rollout_blocks`, from the start
+    to the horizon, and their metrics. (A function of its own: numba's parallel transform of a
+    loop body that builds these records gave wrong numbers.)"""
+    N = kp.shape[0]
+    n_steps = plan.n_steps
+    n1 = n_steps + 1
+    nl = min(WB, N - n0)
+    rows = np.arange(n0, n0 + WB)
+    states = State(np.zeros((nl, 18)), np.empty((nl, N_ACC)), np.zeros((nl, 6)), np.empty((nl, n1, 6)), np.empty((nl, n1, 6)), np.empty((nl, n1)))
+    legs = Legs(np.zeros((nl, 6)), np.zeros((nl, 6)), np.zeros((nl, 6)), np.zeros((nl, 6)))
+    K0 = np.zeros(N, np.int64)
+    K1 = np.full(N, n_steps, np.int64)
+    cont = np.zeros(N, np.bool_)
+    for j in range(nl):
+        xr = x0[(n0 + j) * np.int64(x0.shape[0] > 1)]
+        for c in range(xr.shape[0]):
+            states.x[j, c] = xr[c]
+        states.acc[j] = new_accumulator()
+    advance_block(work_array(), rows, nl, n0, states, legs, K0, K1, cont, kp, kd, FffN, ref, machines, plan, real, lag, flim, tau, noises, recs)
+    for j in range(nl):
+        n = n0 + j
+        _finalize(states.acc[j], states.Lh[j], states.Ch[j], n_steps, plan.dt, ref.A, plan.band, centres[n * np.int64(centres.shape[0] > 1)], metrics[n])
+
+
+@njit(cache=True, parallel=True)
+def rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics):
+    """Whole rollouts, one per row of ``kp``, ``kd`` (N, 6), ``WB`` at a time, the blocks in
+    parallel threads: the arguments of :func:`stewart_env._kernel._rollout_batch`, with the
+    actuators as the arrays ``flim``, ``tau`` and the flags ``real``, ``lag``."""
+    n_blocks = (kp.shape[0] + WB - 1) // WB
+    for b in prange(n_blocks):
+        _whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics)
+
+
+@njit(cache=True)
+def _interval_block(j0, active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises):
+    """Rollouts ``active[j0 : j0 + WB]`` of :func:`advance_blocks`, one interval."""
+    nl = min(WB, active.shape[0] - j0)
+    rows = np.empty(WB, np.int64)
+    for j in range(WB):
+        rows[j] = active[j0 + j] if j < nl else active[j0]
+    advance_block(work_array(), rows, nl, 0, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises, _no_recordings())
+
+
+@njit(cache=True, parallel=True)
+def advance_blocks(active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises):
+    """:func:`stewart_env._kernel._advance_many` block by block: the rollouts ``active`` of a
+    batch (one interval each, not recording), ``WB`` at a time, the blocks in parallel threads."""
+    n_blocks = (active.shape[0] + WB - 1) // WB
+    for b in prange(n_blocks):
+        _interval_block(b * WB, active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises)
