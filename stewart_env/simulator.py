@@ -456,7 +456,7 @@ def _run(model, kp, kd, setup, record, payloads=None, actuators=None):
     kpar = model.kernel_params()
     machines = kpar._replace(legp=kpar.legp[None], mp=model.platform_mass + payloads, Ip=kpar.Ip[None])
     plan, kacts, noise = s["plan"]._replace(record=bool(record)), _kernel_actuators(acts, flim, tau), Noise(noiseL, noisedL)
-    if N == 1:  # the scalar kernel
+    if N < _block.WB:  # the scalar kernel, a rollout per thread (a block would compute mostly empty lanes)
         K._rollout_batch(x0, Fff, kp, kd, s["ref"], machines, plan, kacts, noise, centre, rec, metrics)
     else:  # blocks of rollouts in SIMD lanes, the same numbers
         _block.rollout_blocks(x0, Fff, kp, kd, s["ref"], machines, plan, kacts is not None, lag, flim, tau, noise, centre, rec, metrics)
@@ -812,6 +812,7 @@ class RolloutBatch:
         S = template._noise.L.shape[0]
         self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
         self._rollouts: list[Rollout | None] = [None] * N
+        self._loaded = np.zeros(N, bool)
         self._kp_last = np.zeros((N, 6))
         self._running_cost = running_cost
         self._obs_spec = observe
@@ -846,10 +847,12 @@ class RolloutBatch:
         self._cont[i] = False
         self.started[i] = False
         self._rollouts[i] = rollout
+        self._loaded[i] = True
 
     def clear(self, i: int) -> None:
         """Row ``i`` holds no rollout (until the next :meth:`load`)."""
         self._rollouts[i] = None
+        self._loaded[i] = False
         self.started[i] = False
         K.set_status(self._states.acc[i], STATUS_OK)
 
@@ -900,14 +903,14 @@ class RolloutBatch:
         not done, with gains ``kp[n]``, ``kd[n]`` (N, 6; checked by the caller: finite, >= 0).
         Returns the rows that ran."""
         rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
-        loaded = np.array([self._rollouts[i] is not None for i in rows.tolist()], bool)
+        loaded = self._loaded[rows]
         if not loaded.all():
             raise ValueError(f"rows {rows[~loaded].tolist()} hold no rollout (load one first)")
         live = rows[~self.done[rows]]
         if live.size:
             K1 = np.minimum(self.k + int(k), self.n_steps)
             ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
-            if live.size == 1:  # the scalar kernel
+            if live.size < _block.WB:  # the scalar kernel, a rollout per thread
                 acts = None if ideal else ActuatorParams(self._flim, self._tau)
                 K._advance_many(
                     live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
