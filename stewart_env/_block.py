@@ -449,15 +449,20 @@ def _peaks(wk, run, A, both):
 
 
 @njit(cache=True, error_model="numpy")
-def advance_block(wk, rows, nl, s0, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises, recs):
-    """:func:`stewart_env._kernel._advance` for the ``nl`` rollouts ``rows[:nl]`` of a batch at
-    once, lane ``l`` rollout ``rows[l]`` (one interval each, from ``K0[n]`` to ``K1[n]``, with
-    ``CONT[n]``): the batch records (``states``, ``legs``, gains ``KP``, ``KD``, feed-forward
-    ``FffN``, ``machines``, actuator arrays ``flim``, ``tau``, ``noises``; per-rollout row ``n``, or
-    row 0 where one is shared) are gathered into the work array ``wk``, advanced, and written back.
-    ``real`` and ``lag``: whether any rollout saturates or lags (``flim`` inf and ``tau`` 0 elsewhere).
-    Records into ``recs`` row ``n`` when ``plan.record``. ``states`` and ``legs`` hold rollout
-    ``n`` in row ``n - s0`` (a block's own buffers, or the batch's with ``s0 = 0``)."""
+def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, recs):
+    """:func:`stewart_env._kernel._advance` for the rollouts ``rows`` (at most ``WB``) of a batch at
+    once, lane ``l`` rollout ``rows[l]``: one interval each, from ``span = (K0, K1, CONT)``'s
+    ``K0[n]`` to ``K1[n]`` (``CONT[n]``: its first state was scored by the previous interval). The
+    batch records (``states``, ``legs``, ``gains = (KP, KD)``, the feed-forward ``FffN``,
+    ``machines``, the actuators ``acts`` (an :class:`~stewart_env._fast.ActuatorParams` of arrays:
+    ``inf`` and 0 for an ideal one), ``noises``; per-rollout row ``n``, or row 0 where one is shared)
+    are gathered into the work array ``wk``, advanced, and written back. ``states`` and ``legs``
+    hold rollout ``n`` in row ``n - s0`` (a block's own buffers, or the batch's with ``s0 = 0``).
+    Records into ``recs`` row ``n`` when ``plan.record``."""
+    K0, K1, CONT = span
+    KP, KD = gains
+    flim, tau = acts.flim, acts.tau
+    nl = rows.shape[0]
     refL, refdL, refpose, const, Aref, dnorm = ref.L, ref.dL, ref.pose, ref.const, ref.A, ref.dnorm
     dt, sample_every, hold_every, n_fine, n_sub, delay, record = plan.dt, plan.sample_every, plan.hold_every, plan.n_fine, plan.n_sub, plan.delay, plan.record
     lo, hi = machines.lo, machines.hi
@@ -514,6 +519,11 @@ def advance_block(wk, rows, nl, s0, states, legs, K0, K1, CONT, KP, KD, FffN, re
         hstep[l] = dt / n_inner[l]
         t[l] = k[l] * dt
         skip[l] = CONT[n]
+    real = False  # any lane saturates: clip (an ideal lane's inf limit clips nothing)
+    lag = False  # any lane lags
+    for l in range(WB):
+        real |= wk[_FLIM * WB + l] < np.inf
+        lag |= wk[_TAU * WB + l] > 0.0
     while True:
         any_run = False
         for l in range(WB):
@@ -723,7 +733,7 @@ def _no_recordings() -> Recording:
 
 
 @njit(cache=True)
-def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics):
+def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics):
     """Rollouts ``n0 .. n0 + WB - 1`` (those that exist) of :func:`rollout_blocks`, from the start
     to the horizon, and their metrics. (A function of its own: numba's parallel transform of a
     loop body that builds these records gave wrong numbers.)"""
@@ -731,7 +741,7 @@ def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau
     n_steps = plan.n_steps
     n1 = n_steps + 1
     nl = min(WB, N - n0)
-    rows = np.arange(n0, n0 + WB)
+    rows = np.arange(n0, n0 + nl)
     states = State(np.zeros((nl, 18)), np.empty((nl, N_ACC)), np.zeros((nl, 6)), np.empty((nl, n1, 6)), np.empty((nl, n1, 6)), np.empty((nl, n1)))
     legs = Legs(np.zeros((nl, 6)), np.zeros((nl, 6)), np.zeros((nl, 6)), np.zeros((nl, 6)))
     K0 = np.zeros(N, np.int64)
@@ -742,36 +752,34 @@ def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau
         for c in range(xr.shape[0]):
             states.x[j, c] = xr[c]
         states.acc[j] = new_accumulator()
-    advance_block(work_array(), rows, nl, n0, states, legs, K0, K1, cont, kp, kd, FffN, ref, machines, plan, real, lag, flim, tau, noises, recs)
+    advance_block(work_array(), rows, n0, states, legs, (K0, K1, cont), (kp, kd), FffN, ref, machines, plan, acts, noises, recs)
     for j in range(nl):
         n = n0 + j
         _finalize(states.acc[j], states.Lh[j], states.Ch[j], n_steps, plan.dt, ref.A, plan.band, centres[n * np.int64(centres.shape[0] > 1)], metrics[n])
 
 
 @njit(cache=True, parallel=True)
-def rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics):
+def rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics):
     """Whole rollouts, one per row of ``kp``, ``kd`` (N, 6), ``WB`` at a time, the blocks in
     parallel threads: the arguments of :func:`stewart_env._kernel._rollout_batch`, with the
-    actuators as the arrays ``flim``, ``tau`` and the flags ``real``, ``lag``."""
+    actuators ``acts`` always an :class:`~stewart_env._fast.ActuatorParams` of arrays."""
     n_blocks = (kp.shape[0] + WB - 1) // WB
     for b in prange(n_blocks):
-        _whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, real, lag, flim, tau, noises, centres, recs, metrics)
+        _whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics)
 
 
 @njit(cache=True)
-def _interval_block(j0, active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises):
+def _interval_block(j0, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises):
     """Rollouts ``active[j0 : j0 + WB]`` of :func:`advance_blocks`, one interval."""
-    nl = min(WB, active.shape[0] - j0)
-    rows = np.empty(WB, np.int64)
-    for j in range(WB):
-        rows[j] = active[j0 + j] if j < nl else active[j0]
-    advance_block(work_array(), rows, nl, 0, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises, _no_recordings())
+    rows = active[j0 : min(j0 + WB, active.shape[0])]
+    advance_block(work_array(), rows, 0, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, _no_recordings())
 
 
 @njit(cache=True, parallel=True)
-def advance_blocks(active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises):
+def advance_blocks(active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises):
     """:func:`stewart_env._kernel._advance_many` block by block: the rollouts ``active`` of a
-    batch (one interval each, not recording), ``WB`` at a time, the blocks in parallel threads."""
+    batch (one interval each, ``span = (K0, K1, CONT)``, gains ``(KP, KD)``, not recording),
+    ``WB`` at a time, the blocks in parallel threads."""
     n_blocks = (active.shape[0] + WB - 1) // WB
     for b in prange(n_blocks):
-        _interval_block(b * WB, active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machines, plan, real, lag, flim, tau, noises)
+        _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises)

@@ -459,7 +459,7 @@ def _run(model, kp, kd, setup, record, payloads=None, actuators=None):
     if N < _block.WB:  # the scalar kernel, a rollout per thread (a block would compute mostly empty lanes)
         K._rollout_batch(x0, Fff, kp, kd, s["ref"], machines, plan, kacts, noise, centre, rec, metrics)
     else:  # blocks of rollouts in SIMD lanes, the same numbers
-        _block.rollout_blocks(x0, Fff, kp, kd, s["ref"], machines, plan, kacts is not None, lag, flim, tau, noise, centre, rec, metrics)
+        _block.rollout_blocks(x0, Fff, kp, kd, s["ref"], machines, plan, ActuatorParams(flim, tau), noise, centre, rec, metrics)
     if not start_ok.all():
         K.mark_no_hold(metrics, np.broadcast_to(~start_ok, (N,)))
     return rec, metrics, n_rec
@@ -909,16 +909,16 @@ class RolloutBatch:
         live = rows[~self.done[rows]]
         if live.size:
             K1 = np.minimum(self.k + int(k), self.n_steps)
-            ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
             if live.size < _block.WB:  # the scalar kernel, a rollout per thread
+                ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
                 acts = None if ideal else ActuatorParams(self._flim, self._tau)
                 K._advance_many(
                     live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
                 )  # fmt: skip
             else:  # blocks of rollouts in SIMD lanes, the same numbers
                 _block.advance_blocks(
-                    live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan,
-                    not ideal, bool(np.any(self._tau > 0.0)), self._flim, self._tau, self._noises,
+                    live, self._states, self._legs, (self.k, K1, self._cont), (kp, kd), self._Fff, self._ref, self._machines, self._plan,
+                    ActuatorParams(self._flim, self._tau), self._noises,
                 )  # fmt: skip
             failed = self.failed[live]
             self.k[live] = np.where(failed, np.rint(K.acc_time(self._states.acc[live]) / self.dt).astype(np.int64), K1[live])

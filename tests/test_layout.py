@@ -84,10 +84,10 @@ def test_no_import_circle():
             visit(m)
 
 
-def test_kernel_slots_and_rollout_internals_stay_in_the_simulator():
+def test_kernel_slots_and_rollout_internals_stay_in_the_kernel_and_the_simulator():
     slot = re.compile(r"\b_[AM]_[A-Z]+\b")
     private = re.compile(r"\b(?:r|rollout|probe|self\._rollout|env\._rollout)\._(?:acc|state|legs|rk|Fff|s|noise|machine|plan|act|rec)\b")
-    owners = {"stewart_env._kernel", "stewart_env.simulator"}
+    owners = {"stewart_env._kernel", "stewart_env._block", "stewart_env.simulator"}  # the kernel, in scalar and block form
     for name, path in _modules().items():
         if name in owners:
             continue
