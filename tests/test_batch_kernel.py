@@ -149,3 +149,17 @@ def test_rollout_batch_lanes_at_different_steps(table1, kw):
             assert batch.iae[i] == a.iae
     done = [i for i in range(n) if alone[i] is not None and alone[i].done]
     assert done  # some rows ran to the horizon or failed, and were checked on the way
+
+
+def test_the_block_width_comes_from_the_cpu_or_the_environment(monkeypatch):
+    from stewart_env._jit import block_width, cache_dir
+
+    assert WB == block_width()  # the kernels' width is the one this process chose at import
+    monkeypatch.delenv("STEWART_GYM_BLOCK_WIDTH", raising=False)
+    assert block_width() in (4, 8, 16)  # two vectors of doubles: SSE, AVX2, AVX-512
+    monkeypatch.setenv("STEWART_GYM_BLOCK_WIDTH", "24")
+    assert block_width() == 24 and cache_dir().endswith("-w24")  # a width compiles into its own cache
+    for bad in ("0", "eight", "1000"):
+        monkeypatch.setenv("STEWART_GYM_BLOCK_WIDTH", bad)
+        with pytest.raises(ValueError, match=repr(bad)):
+            block_width()
