@@ -60,7 +60,12 @@ def check_actions(name: str, X: Any, dim: int = 12) -> np.ndarray:
 
 class AskTellTuner(Tuner):
     """A tuner from an ask/tell factory (see the module docstring). ``options`` go to the factory
-    as keywords with ``seed`` (and ``budget`` where the factory takes it)."""
+    as keywords with ``seed`` (and ``budget`` where the factory takes it), except
+    ``reevaluations``, the tuner loop's own option: each candidate is evaluated that many times
+    (episodes with their own seeds: under a training distribution, each its own draw) and told,
+    recorded and ranked by the mean cost, the plain way to meet a noisy cost (default 1). The
+    budget counts every episode; a last remainder of fewer than ``reevaluations`` episodes is left
+    unused."""
 
     protocol = "ask-tell"
 
@@ -69,6 +74,10 @@ class AskTellTuner(Tuner):
         self.env_id = env_id
         self.factory = factory
         self.dim = int(dim)
+        r = options.pop("reevaluations", 1)
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
+            raise ValueError(f"{name}: reevaluations must be an integer >= 1 (episodes per candidate), got {r!r}")
+        self.reevaluations = int(r)
         try:
             params = dict(inspect.signature(factory).parameters)
         except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
@@ -81,9 +90,12 @@ class AskTellTuner(Tuner):
             raise ValueError(f"{name}: unknown options {unknown}; valid: {sorted(known)}")
         # the options with the factory's defaults filled in (recorded with the run, checked on resume)
         self.config = {**{k: p.default for k, p in known.items() if p.default is not p.empty}, **options}
+        if self.reevaluations > 1:  # (absent at 1: the config of every run before the option is unchanged)
+            self.config["reevaluations"] = self.reevaluations
 
     def init_state(self, seed: int, budget: int) -> Any:
-        kw = dict(self.config, seed=int(seed))
+        kw = {k: v for k, v in self.config.items() if k != "reevaluations"}
+        kw["seed"] = int(seed)
         if self._takes_budget:
             kw["budget"] = int(budget)
         fname = getattr(self.factory, "__qualname__", None) or getattr(self.factory, "value", None) or repr(self.factory)
@@ -131,10 +143,19 @@ class AskTellTuner(Tuner):
             done = []
         X = check_actions(self.name, raw, self.dim)  # clipped only by rounding; raw is what is told
         k = len(done)
-        n = min(len(X) - k, budget - state.episodes)
+        r = self.reevaluations
+        n = min(len(X) - k, (budget - state.episodes) // r)
+        if n == 0:  # fewer than r episodes left: no candidate can be scored in full
+            state.pending = (raw, done)  # a resume with a larger budget goes on with this batch
+            state.done = True
+            return
         A = X[k : k + n]
-        costs, infos = self.score(A, evaluator)
-        state.record(costs, A, infos, state.wall_time_s)
+        if r == 1:
+            costs, infos = self.score(A, evaluator)
+        else:  # each candidate r times in a row: the mean cost, the first episode's info
+            c, inf = self.score(np.repeat(A, r, axis=0), evaluator)
+            costs, infos = np.asarray(c, dtype=float).reshape(n, r).mean(axis=1), inf[::r]
+        state.record(costs, A, infos, state.wall_time_s, per=r)
         done = done + [float(c) for c in costs]
         if len(done) == len(X):
             self._call("tell()", obj.tell, raw, np.asarray(done, dtype=float))

@@ -79,10 +79,12 @@ class RunState:
     #: passed, to the episode (policy tuners keep {"policy": ...} at the end of the iteration)
     anytime: dict = field(default_factory=dict)
 
-    def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float) -> None:
+    def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float, per: int = 1) -> None:
+        """A batch evaluated in order: ``costs[j]`` of ``actions[j]``, each the mean of ``per``
+        episodes (re-evaluation; candidate ``j`` is known after ``(j + 1) * per`` of them)."""
         costs = np.asarray(costs, dtype=float)
         for mark in ANYTIME_BUDGETS:  # the best so far after exactly `mark` episodes
-            k = mark - self.episodes
+            k = (mark - self.episodes) // per
             if 0 < k <= len(costs) and mark not in getattr(self, "anytime", {}):
                 j = int(np.argmin(costs[:k]))
                 best, act = (float(costs[j]), actions[j]) if costs[j] < self.best_cost else (self.best_cost, self.best_action)
@@ -93,7 +95,7 @@ class RunState:
             self.best_cost = float(costs[i])
             self.best_action = np.asarray(actions[i], dtype=float).copy()
             self.best_info = infos[i]
-        self.episodes += len(costs)
+        self.episodes += len(costs) * per
         self.history.append(
             {"episodes": self.episodes, "best_cost": self.best_cost, "batch_mean_cost": float(np.mean(costs)), "wall_time_s": wall}
         )

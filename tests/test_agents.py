@@ -375,3 +375,44 @@ def test_new_entries_resume_exactly_and_depend_on_the_seed(tmp_path, agent):
     assert _numbers(resumed) == _numbers(full)
     assert make_tuner(agent).run(230, seed=6).cost != full.cost
     assert full.episodes_used <= 230 and full.sim_time_s > 0
+
+
+def test_reevaluation_tells_the_mean_of_each_candidates_draws():
+    """``reevaluations=r``: each candidate is scored on r episodes of their own seeds (under the
+    training distribution, r different draws) and told, recorded and ranked by the mean. The same
+    run with every candidate listed r times and r = 1 sees the same episodes, so the told means
+    are exactly the means of its pairs; the budget counts every episode; bad values are named."""
+    from agents.asktell import AskTellTuner
+
+    class Fixed:  # three candidates per batch, told costs kept
+        def __init__(self, seed, repeat=1):
+            self.rng, self.repeat, self.told = np.random.default_rng(seed), repeat, []
+
+        def ask(self):
+            return np.repeat(self.rng.uniform(-1, 1, (3, 12)), self.repeat, axis=0)
+
+        def tell(self, a, c):
+            self.told.append(np.asarray(c, float).copy())
+
+    kw = {"env_kwargs": {"preset": "realistic", "distribution": "train"}}
+    objs = {}
+
+    def factory(key, repeat):
+        def make(seed):
+            objs[key] = Fixed(seed, repeat)
+            return objs[key]
+
+        return make
+
+    res = AskTellTuner("re", factory("r2", 1), reevaluations=2).run(12, seed=3, **kw)
+    AskTellTuner("dup", factory("dup", 2)).run(12, seed=3, **kw)
+    assert res.episodes_used == 12
+    told, pairs = np.concatenate(objs["r2"].told), np.concatenate(objs["dup"].told).reshape(-1, 2)
+    assert told.shape == (6,) and np.array_equal(told, pairs.mean(axis=1))
+    assert np.any(pairs[:, 0] != pairs[:, 1])  # the two draws of a candidate differ: re-evaluation averages noise
+    assert res.cost == told.min()  # the delivered gains: the best mean, not the luckiest draw
+    short = AskTellTuner("re", factory("r3", 1), reevaluations=4).run(10, seed=3, **kw)
+    assert short.episodes_used == 8  # two candidates of 4 episodes; the last 2 episodes cannot score a third
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="reevaluations must be an integer >= 1"):
+            AskTellTuner("re", factory("x", 1), reevaluations=bad)
