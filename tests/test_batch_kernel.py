@@ -163,3 +163,36 @@ def test_the_block_width_comes_from_the_cpu_or_the_environment(monkeypatch):
         monkeypatch.setenv("STEWART_GYM_BLOCK_WIDTH", bad)
         with pytest.raises(ValueError, match=repr(bad)):
             block_width()
+
+
+RANDOM_MACHINES = {"randomise": {"platform_mass_scale": (0.8, 1.2), "force_limit": (3000.0, 6000.0)}}
+
+
+@pytest.mark.parametrize("env_id, extra", [("StewartGainSchedule-v1", RANDOM_MACHINES), ("StewartPD-v1", {})])
+def test_vector_envs_of_more_than_a_block_equal_sync(env_id, extra, monkeypatch):
+    """The native vector envs with ``WB + 2`` slots, so that their rollouts run in blocks (the
+    gain-schedule env with a machine drawn per slot; StewartPD-v1 batches the slots of one
+    machine), with per-slot payloads and the realistic actuator and sensor: SyncVectorEnv's
+    numbers to the last digit, over episodes and resets."""
+    import gymnasium as gym
+
+    import stewart_env  # noqa: F401
+    from stewart_env import _block
+
+    calls = []
+    for name in ("rollout_blocks", "advance_blocks"):
+        kernel = getattr(_block, name)
+        monkeypatch.setattr(_block, name, lambda *a, _k=kernel, _n=name: (calls.append(_n), _k(*a))[1])
+    n = WB + 2
+    kw = dict(preset="realistic", horizon=0.1, payload_range=(0.0, 100.0), **extra)
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", **kw)
+    assert "Sync" not in type(vec.unwrapped).__name__
+    rng = np.random.default_rng(1)
+    np.testing.assert_array_equal(vec.reset(seed=9)[0], sync.reset(seed=9)[0])
+    for _ in range(25):
+        act = rng.uniform(-1.0, 1.0, (n, 12)).astype(np.float32)
+        rv, rs = vec.step(act), sync.step(act)
+        for k in range(4):
+            np.testing.assert_array_equal(rv[k], rs[k])
+    assert calls  # the blocks ran
