@@ -50,20 +50,33 @@ class Legs(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Caller-owned buffers of the right-hand side: ``M`` (6, 6), ``h`` (6,), ``work`` (2, 3, 3)."""
+    """Caller-owned buffers of the right-hand side: ``M`` (6, 6), ``h`` (6,) and ``lanes``, the
+    legs' quantities in rows of :data:`LANES` doubles (the leg innermost)."""
 
     M: np.ndarray
     h: np.ndarray
-    work: np.ndarray
+    lanes: np.ndarray
+
+
+#: The six legs are evaluated side by side in SIMD lanes, padded to a whole number of vectors;
+#: lanes 6 and 7 repeat leg 0 and what they compute is not used. The rows of ``Scratch.lanes``:
+LANES = 8
+_PX, _PY, _PZ, _BX, _BY, _BZ = 0, 1, 2, 3, 4, 5  # the joints
+_ML, _DL, _MU, _DU, _IA, _IY, _IZ = 6, 7, 8, 9, 10, 11, 12  # the leg bodies
+_KP, _KD, _LR, _DLR, _FF, _FH, _FS = 13, 14, 15, 16, 17, 18, 19  # the controller, the lag state
+_OL, _ODL, _OU, _OF, _OLAG, _OSING = 20, 21, 22, 23, 24, 25  # per-leg outputs, a singular flag
+_DH = 26  # 6 rows: what each leg subtracts from the bias h
+_DM = 32  # 36 rows: what each leg subtracts from M (row-major)
+_N_ROWS = 68
 
 
 @njit(cache=True)
 def new_scratch() -> Scratch:
     """Fresh scratch buffers."""
-    return Scratch(np.empty((6, 6)), np.empty(6), np.empty((2, 3, 3)))
+    return Scratch(np.empty((6, 6)), np.empty(6), np.zeros(_N_ROWS * LANES))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scratch, xdot, out):
     """``xdot = f(x)`` for state ``x = [q, qd]`` (or ``[q, qd, F]`` with an actuator lag) under
     the PD law (eq. 15) plus feed-forward, through the actuator.
@@ -78,7 +91,7 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     ``F = clip(u)``. Returns a status code (``OK`` or ``FAIL_SINGULAR``).
     """
     B, P, legp, mp, Ip, g = machine.B, machine.P, machine.legp, machine.mp, machine.Ip, machine.g
-    M, h, work = scratch.M, scratch.h, scratch.work
+    M, h, W = scratch.M, scratch.h, scratch.lanes
     L, dL, F, U = out.L, out.dL, out.F, out.U
     ph, th, ps = x[3], x[4], x[5]
     cph, sph = np.cos(ph), np.sin(ph)
@@ -122,27 +135,42 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     h[4] = wz * Iwx - wx * Iwz
     h[5] = wx * Iwy - wy * Iwx
     gx, gy, gz = g[0], g[1], g[2]
-    for i in range(6):
-        Px, Py, Pz = P[i, 0], P[i, 1], P[i, 2]
+    x0, x1, x2, x6, x7, x8 = x[0], x[1], x[2], x[6], x[7], x[8]
+    lagged = False
+    if act is not None:
+        lagged = act.tau > 0.0
+    # the legs' inputs in lanes (lanes 6 and 7 repeat leg 0; what they compute is not used)
+    for j in range(LANES):
+        i = j if j < 6 else 0
+        W[_PX * LANES + j], W[_PY * LANES + j], W[_PZ * LANES + j] = P[i, 0], P[i, 1], P[i, 2]
+        W[_BX * LANES + j], W[_BY * LANES + j], W[_BZ * LANES + j] = B[i, 0], B[i, 1], B[i, 2]
+        row = legp[i]
+        W[_ML * LANES + j], W[_DL * LANES + j], W[_MU * LANES + j], W[_DU * LANES + j] = row[0], row[1], row[5], row[6]
+        W[_IA * LANES + j], W[_IY * LANES + j], W[_IZ * LANES + j] = row[2] + row[7], row[3] + row[8], row[4] + row[9]
+        W[_KP * LANES + j], W[_KD * LANES + j], W[_FF * LANES + j], W[_FH * LANES + j] = kp[i], kd[i], Fff[i], Fhold[i]
+        W[_LR * LANES + j], W[_DLR * LANES + j] = Lr[i], dLr[i]
+        W[_FS * LANES + j] = x[12 + i] if lagged else 0.0
+    # every leg at once (a loop over the lanes that LLVM turns into vector instructions)
+    for j in range(LANES):
+        Px, Py, Pz = W[_PX * LANES + j], W[_PY * LANES + j], W[_PZ * LANES + j]
         rx = R00 * Px + R01 * Py + R02 * Pz
         ry = R10 * Px + R11 * Py + R12 * Pz
         rz = R20 * Px + R21 * Py + R22 * Pz
-        lx = x[0] + rx - B[i, 0]
-        ly = x[1] + ry - B[i, 1]
-        lz = x[2] + rz - B[i, 2]
+        lx = x0 + rx - W[_BX * LANES + j]
+        ly = x1 + ry - W[_BY * LANES + j]
+        lz = x2 + rz - W[_BZ * LANES + j]
         # velocity of the platform joint, and its acceleration at v_dot = 0 (kappa = w x (w x r))
-        ldx = x[6] + wy * rz - wz * ry
-        ldy = x[7] + wz * rx - wx * rz
-        ldz = x[8] + wx * ry - wy * rx
-        kx = wy * (ldz - x[8]) - wz * (ldy - x[7])
-        ky = wz * (ldx - x[6]) - wx * (ldz - x[8])
-        kz = wx * (ldy - x[7]) - wy * (ldx - x[6])
+        ldx = x6 + wy * rz - wz * ry
+        ldy = x7 + wz * rx - wx * rz
+        ldz = x8 + wx * ry - wy * rx
+        kx = wy * (ldz - x8) - wz * (ldy - x7)
+        ky = wz * (ldx - x6) - wx * (ldz - x8)
+        kz = wx * (ldy - x7) - wy * (ldx - x6)
         rho2 = lx * lx + ly * ly
         rho = np.sqrt(rho2)
         L2 = rho2 + lz * lz
         Li = np.sqrt(L2)
-        if not (rho > 1e-9 * Li):
-            return FAIL_SINGULAR
+        W[_OSING * LANES + j] = 0.0 if rho > 1e-9 * Li else 1.0  # a singular leg (or a NaN) fails the call
         ux, uy, uz = lx / Li, ly / Li, lz / Li
         Ld = ux * ldx + uy * ldy + uz * ldz
         udx, udy, udz = (ldx - Ld * ux) / Li, (ldy - Ld * uy) / Li, (ldz - Ld * uz) / Li
@@ -162,11 +190,8 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
         a0x = edd * sG + ed * Gd * cG
         a0y = -edd * cG + ed * Gd * sG
         a0z = Gdd
-        row = legp[i]
-        ml, dl, mu, du = row[0], row[1], row[5], row[6]
-        Ia = row[2] + row[7]
-        Iy = row[3] + row[8]
-        Iz = row[4] + row[9]
+        ml, dl, mu, du = W[_ML * LANES + j], W[_DL * LANES + j], W[_MU * LANES + j], W[_DU * LANES + j]
+        Ia, Iy, Iz = W[_IA * LANES + j], W[_IY * LANES + j], W[_IZ * LANES + j]
         # leg axes: u, y = [-sG, cG, 0], z = u x y
         yx, yy = -sG, cG
         zx, zy, zz = -uz * cG, -uz * sG, ux * cG + uy * sG
@@ -177,19 +202,17 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
         gGx, gGy = -ly / rho2, lx / rho2
         eEx, eEy, eEz = -lz * lx / (rho * L2), -lz * ly / (rho * L2), rho / L2
         Izz = Ia * uz * uz + Iz * zz * zz
-        # leg mass matrix in l_dot: cperp P_perp + m_u u u^T + Izz g g^T + Iy e e^T
-        uu = (ux, uy, uz)
-        gg = (gGx, gGy, 0.0)
-        ee = (eEx, eEy, eEz)
-        X = work[0]
-        for a in range(3):
-            for b in range(3):
-                X[a, b] = (
-                    (cperp if a == b else 0.0)
-                    + (mu - cperp) * uu[a] * uu[b]
-                    + Izz * gg[a] * gg[b]
-                    + Iy * ee[a] * ee[b]
-                )
+        # leg mass matrix in l_dot: X = cperp P_perp + m_u u u^T + Izz g g^T + Iy e e^T
+        mc = mu - cperp
+        X00 = cperp + mc * ux * ux + Izz * gGx * gGx + Iy * eEx * eEx
+        X01 = 0.0 + mc * ux * uy + Izz * gGx * gGy + Iy * eEx * eEy
+        X02 = 0.0 + mc * ux * uz + Izz * gGx * 0.0 + Iy * eEx * eEz
+        X10 = 0.0 + mc * uy * ux + Izz * gGy * gGx + Iy * eEy * eEx
+        X11 = cperp + mc * uy * uy + Izz * gGy * gGy + Iy * eEy * eEy
+        X12 = 0.0 + mc * uy * uz + Izz * gGy * 0.0 + Iy * eEy * eEz
+        X20 = 0.0 + mc * uz * ux + Izz * 0.0 * gGx + Iy * eEz * eEx
+        X21 = 0.0 + mc * uz * uy + Izz * 0.0 * gGy + Iy * eEz * eEy
+        X22 = cperp + mc * uz * uz + Izz * 0.0 * 0.0 + Iy * eEz * eEz
         # bias: ml Jl^T (a_l0 - g) + mu Ju^T (a_u0 - g) + W^T (I a0 + wl x I wl)
         alx, aly, alz = dl * uddx - gx, dl * uddy - gy, dl * uddz - gz
         aux = Ldd0 * ux + 2.0 * Ld * udx + (Li - du) * uddx - gx
@@ -219,55 +242,78 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
         cy += gGy * tZ + eEy * tA
         cz += eEz * tA
         # actuator force: PD (eq. 15) + feed-forward, or the held command, through the actuator
-        L[i] = Li
-        dL[i] = Ld
         if use_hold:
-            ui = Fhold[i]
+            ui = W[_FH * LANES + j]
         else:
-            ui = kp[i] * (Lr[i] - Li) + kd[i] * (dLr[i] - Ld) + Fff[i]
-        U[i] = ui
+            ui = W[_KP * LANES + j] * (W[_LR * LANES + j] - Li) + W[_KD * LANES + j] * (W[_DLR * LANES + j] - Ld) + W[_FF * LANES + j]
         if act is None:  # the ideal actuator: compiled without the actuator code (numba prunes the branch)
             Fi = ui
         else:
             flim, tau = act.flim, act.tau
             uc = min(max(ui, -flim), flim)
-            if tau > 0.0:
-                Fs = x[12 + i]
-                xdot[12 + i] = (uc - Fs) / tau
-                Fi = min(max(Fs, -flim), flim)
-            else:
-                Fi = uc
-        F[i] = Fi
+            Fs = W[_FS * LANES + j]
+            W[_OLAG * LANES + j] = (uc - Fs) / tau  # read only with a lag (tau > 0)
+            Fi = min(max(Fs, -flim), flim) if lagged else uc
+        W[_OL * LANES + j] = Li
+        W[_ODL * LANES + j] = Ld
+        W[_OU * LANES + j] = ui
+        W[_OF * LANES + j] = Fi
         # f = F u - c: the force the leg applies to the platform at its joint (c, evaluated at
-        # l_ddot = kappa, already holds X kappa)
+        # l_ddot = kappa, already holds X kappa); h -= [f, r x f]
         fx = Fi * ux - cx
         fy = Fi * uy - cy
         fz = Fi * uz - cz
-        h[0] -= fx
-        h[1] -= fy
-        h[2] -= fz
-        h[3] -= ry * fz - rz * fy
-        h[4] -= rz * fx - rx * fz
-        h[5] -= rx * fy - ry * fx
-        # M += S^T X S, S = [I, -[r]x]
-        rr = (rx, ry, rz)
-        # Y = X [r]x, where ([r]x)[b, c] = -eps_{bcd} r_d
-        Y = work[1]
-        for a in range(3):
-            Y[a, 0] = X[a, 1] * rz - X[a, 2] * ry
-            Y[a, 1] = X[a, 2] * rx - X[a, 0] * rz
-            Y[a, 2] = X[a, 0] * ry - X[a, 1] * rx
-        for a in range(3):
-            for b in range(3):
-                M[a, b] += X[a, b]
-                M[a, 3 + b] -= Y[a, b]
-                M[3 + b, a] -= Y[a, b]
-        # -[r]x Y : row a of [r]x Y is r x (column entries)
-        for b in range(3):
-            c0, c1, c2 = Y[0, b], Y[1, b], Y[2, b]
-            M[3, 3 + b] -= rr[1] * c2 - rr[2] * c1
-            M[4, 3 + b] -= rr[2] * c0 - rr[0] * c2
-            M[5, 3 + b] -= rr[0] * c1 - rr[1] * c0
+        W[(_DH + 0) * LANES + j] = fx
+        W[(_DH + 1) * LANES + j] = fy
+        W[(_DH + 2) * LANES + j] = fz
+        W[(_DH + 3) * LANES + j] = ry * fz - rz * fy
+        W[(_DH + 4) * LANES + j] = rz * fx - rx * fz
+        W[(_DH + 5) * LANES + j] = rx * fy - ry * fx
+        # M += S^T X S, S = [I, -[r]x], as the entries to subtract: Y = X [r]x, where
+        # ([r]x)[b, c] = -eps_{bcd} r_d; -[r]x Y, row a of [r]x Y being r x (column entries)
+        Y00, Y01, Y02 = X01 * rz - X02 * ry, X02 * rx - X00 * rz, X00 * ry - X01 * rx
+        Y10, Y11, Y12 = X11 * rz - X12 * ry, X12 * rx - X10 * rz, X10 * ry - X11 * rx
+        Y20, Y21, Y22 = X21 * rz - X22 * ry, X22 * rx - X20 * rz, X20 * ry - X21 * rx
+        W[(_DM + 0) * LANES + j], W[(_DM + 1) * LANES + j], W[(_DM + 2) * LANES + j] = -X00, -X01, -X02
+        W[(_DM + 6) * LANES + j], W[(_DM + 7) * LANES + j], W[(_DM + 8) * LANES + j] = -X10, -X11, -X12
+        W[(_DM + 12) * LANES + j], W[(_DM + 13) * LANES + j], W[(_DM + 14) * LANES + j] = -X20, -X21, -X22
+        W[(_DM + 3) * LANES + j], W[(_DM + 4) * LANES + j], W[(_DM + 5) * LANES + j] = Y00, Y01, Y02
+        W[(_DM + 9) * LANES + j], W[(_DM + 10) * LANES + j], W[(_DM + 11) * LANES + j] = Y10, Y11, Y12
+        W[(_DM + 15) * LANES + j], W[(_DM + 16) * LANES + j], W[(_DM + 17) * LANES + j] = Y20, Y21, Y22
+        W[(_DM + 18) * LANES + j], W[(_DM + 24) * LANES + j], W[(_DM + 30) * LANES + j] = Y00, Y01, Y02
+        W[(_DM + 19) * LANES + j], W[(_DM + 25) * LANES + j], W[(_DM + 31) * LANES + j] = Y10, Y11, Y12
+        W[(_DM + 20) * LANES + j], W[(_DM + 26) * LANES + j], W[(_DM + 32) * LANES + j] = Y20, Y21, Y22
+        W[(_DM + 21) * LANES + j] = ry * Y20 - rz * Y10
+        W[(_DM + 22) * LANES + j] = ry * Y21 - rz * Y11
+        W[(_DM + 23) * LANES + j] = ry * Y22 - rz * Y12
+        W[(_DM + 27) * LANES + j] = rz * Y00 - rx * Y20
+        W[(_DM + 28) * LANES + j] = rz * Y01 - rx * Y21
+        W[(_DM + 29) * LANES + j] = rz * Y02 - rx * Y22
+        W[(_DM + 33) * LANES + j] = rx * Y10 - ry * Y00
+        W[(_DM + 34) * LANES + j] = rx * Y11 - ry * Y01
+        W[(_DM + 35) * LANES + j] = rx * Y12 - ry * Y02
+    # the legs' outputs, up to the first singular one (what a leg-by-leg loop would have written)
+    n_ok = 6
+    for i in range(6):
+        if W[_OSING * LANES + i] != 0.0:
+            n_ok = i
+            break
+    for i in range(n_ok):
+        L[i] = W[_OL * LANES + i]
+        dL[i] = W[_ODL * LANES + i]
+        U[i] = W[_OU * LANES + i]
+        F[i] = W[_OF * LANES + i]
+        if lagged:
+            xdot[12 + i] = W[_OLAG * LANES + i]
+    if n_ok < 6:
+        return FAIL_SINGULAR
+    # the legs' sums, leg by leg in order (each entry's additions in the order of a leg loop)
+    for i in range(6):
+        for r in range(6):
+            h[r] -= W[(_DH + r) * LANES + i]
+        for r in range(6):
+            for c in range(6):
+                M[r, c] -= W[(_DM + 6 * r + c) * LANES + i]
     # solve M v_dot = -h (h now holds bias minus leg forces) by Cholesky, in place in M
     for j in range(6):
         s = M[j, j]

@@ -602,16 +602,19 @@ class Rollout:
         self._started = False
         self._machine = model.kernel_params()
         self._plan = s["plan"]._replace(record=self.record)
-        self._rk = self._kernel()
+        self._rk_view: K.RolloutKernel | None = None  # built when first advanced (a batch row never is)
 
     def __getstate__(self) -> dict:
         d = self.__dict__.copy()
-        d.pop("_rk", None)  # the compiled view of the same arrays, rebuilt on unpickling
+        d["_rk_view"] = None  # the compiled view of the same arrays, rebuilt when next needed
         return d
 
-    def __setstate__(self, d: dict) -> None:
-        self.__dict__.update(d)
-        self._rk = self._kernel()
+    @property
+    def _rk(self) -> K.RolloutKernel:
+        """The compiled view of this rollout's arrays (the kernel's handle)."""
+        if self._rk_view is None:
+            self._rk_view = self._kernel()
+        return self._rk_view
 
     def _kernel(self) -> K.RolloutKernel:
         c0, span = self._box_terms if self._box_terms is not None else (np.zeros(12), np.zeros(12))
@@ -835,7 +838,7 @@ class RolloutBatch:
         st.Fhold[i] = src.Fhold
         rollout._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
         rollout._legs = Legs(self._legs.L[i], self._legs.dL[i], self._legs.F[i], self._legs.U[i])
-        rollout._rk = rollout._kernel()  # on the row's arrays
+        rollout._rk_view = None  # rebuilt on the row's arrays when next needed
         m = rollout._machine
         self._machines.legp[i], self._machines.mp[i], self._machines.Ip[i] = m.legp, m.mp, m.Ip
         act = rollout._act
