@@ -71,9 +71,19 @@ _N_ROWS = 68
 
 
 @njit(cache=True)
-def new_scratch() -> Scratch:
-    """Fresh scratch buffers."""
-    return Scratch(np.empty((6, 6)), np.empty(6), np.zeros(_N_ROWS * LANES))
+def new_scratch(machine) -> Scratch:
+    """Fresh scratch buffers for the right-hand side of ``machine`` (a :class:`KernelParams`),
+    whose joints and leg bodies they hold in lanes."""
+    W = np.zeros(_N_ROWS * LANES)
+    B, P, legp = machine.B, machine.P, machine.legp
+    for j in range(LANES):
+        i = j if j < 6 else 0
+        W[_PX * LANES + j], W[_PY * LANES + j], W[_PZ * LANES + j] = P[i, 0], P[i, 1], P[i, 2]
+        W[_BX * LANES + j], W[_BY * LANES + j], W[_BZ * LANES + j] = B[i, 0], B[i, 1], B[i, 2]
+        row = legp[i]
+        W[_ML * LANES + j], W[_DL * LANES + j], W[_MU * LANES + j], W[_DU * LANES + j] = row[0], row[1], row[5], row[6]
+        W[_IA * LANES + j], W[_IY * LANES + j], W[_IZ * LANES + j] = row[2] + row[7], row[3] + row[8], row[4] + row[9]
+    return Scratch(np.empty((6, 6)), np.empty(6), W)
 
 
 @njit(cache=True, error_model="numpy")
@@ -83,15 +93,16 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
 
     ``machine`` is a :class:`~stewart_env.model.KernelParams`; ``act`` an
     :class:`ActuatorParams` or ``None`` for the ideal actuator (``F = u``: numba compiles that
-    specialisation without the actuator code); ``scratch`` a :class:`Scratch`; ``out`` a
+    specialisation without the actuator code); ``scratch`` a :class:`Scratch` from
+    ``new_scratch(machine)`` of the same machine; ``out`` a
     :class:`Legs` that receives the leg lengths, rates, applied forces and commands. The commanded
     force is ``u = Kp (Lr - L) + Kd (dLr - dL) + Fff`` (``Fhold`` if ``use_hold``). A real
     actuator saturates it at ``+-act.flim`` (``inf``: no limit); with ``act.tau > 0`` the applied
     force is the lagged state ``x[12:18]``, ``tau dF/dt = clip(u) - F``, otherwise
     ``F = clip(u)``. Returns a status code (``OK`` or ``FAIL_SINGULAR``).
     """
-    B, P, legp, mp, Ip, g = machine.B, machine.P, machine.legp, machine.mp, machine.Ip, machine.g
-    M, h, W = scratch.M, scratch.h, scratch.lanes
+    mp, Ip, g = machine.mp, machine.Ip, machine.g
+    M, h, W = scratch.M, scratch.h, scratch.lanes  # W: the joints and leg bodies already in lanes
     L, dL, F, U = out.L, out.dL, out.F, out.U
     ph, th, ps = x[3], x[4], x[5]
     cph, sph = np.cos(ph), np.sin(ph)
@@ -139,14 +150,9 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     lagged = False
     if act is not None:
         lagged = act.tau > 0.0
-    # the legs' inputs in lanes (lanes 6 and 7 repeat leg 0; what they compute is not used)
+    # the controller's inputs in lanes (lanes 6 and 7 repeat leg 0; what they compute is not used)
     for j in range(LANES):
         i = j if j < 6 else 0
-        W[_PX * LANES + j], W[_PY * LANES + j], W[_PZ * LANES + j] = P[i, 0], P[i, 1], P[i, 2]
-        W[_BX * LANES + j], W[_BY * LANES + j], W[_BZ * LANES + j] = B[i, 0], B[i, 1], B[i, 2]
-        row = legp[i]
-        W[_ML * LANES + j], W[_DL * LANES + j], W[_MU * LANES + j], W[_DU * LANES + j] = row[0], row[1], row[5], row[6]
-        W[_IA * LANES + j], W[_IY * LANES + j], W[_IZ * LANES + j] = row[2] + row[7], row[3] + row[8], row[4] + row[9]
         W[_KP * LANES + j], W[_KD * LANES + j], W[_FF * LANES + j], W[_FH * LANES + j] = kp[i], kd[i], Fff[i], Fhold[i]
         W[_LR * LANES + j], W[_DLR * LANES + j] = Lr[i], dLr[i]
         W[_FS * LANES + j] = x[12 + i] if lagged else 0.0

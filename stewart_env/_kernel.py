@@ -250,7 +250,7 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
     k2 = np.empty(18)
     k3 = np.empty(18)
     k4 = np.empty(18)
-    scratch = new_scratch()
+    scratch = new_scratch(machine)
     stage = Legs(np.empty(6), np.empty(6), np.empty(6), np.empty(6))
     Fx = stage.F
     t_last = acc[_A_T]
@@ -284,9 +284,11 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
         at_coarse = sub == 0
         if use_hold and at_coarse and k % hold_every == 0:
             # a controller sample: the command from the (measured) legs, held until the next one
-            st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, False, machine, act, scratch, k1, legs)
             if sensing:
                 jm = max(k - delay, 0)  # before t = 0 the machine was at rest at its start
+                # the legs now, when they are what is measured (a delayed sample reads the history;
+                # the call with the held command below writes all that this one would)
+                st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, False, machine, act, scratch, k1, legs) if jm == k else OK
                 s_i = k // hold_every
                 for i in range(6):
                     Lm = L[i] if jm == k else Lh[jm, i]
@@ -297,6 +299,7 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
                     Fhold[i] = kp[i] * (refL[j0, i] - Lm) + kd[i] * (refdL[j0, i] - dLm) + Fff[j0, i]
                 st |= closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, True, machine, act, scratch, k1, legs)
             else:
+                st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, False, machine, act, scratch, k1, legs)
                 for i in range(6):
                     Fhold[i] = U[i]
         else:
