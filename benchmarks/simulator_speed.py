@@ -6,14 +6,15 @@
 Task: the nominal 0.1 m leg step from home, 1 s, the paper's gains. Rates are simulated seconds
 per wall second.
 
-- **MuJoCo** (as installed): RK4 at dt = 1 ms in ``mujoco.rollout``, with 1 thread and with 2
-  threads (a batch of the same size as ours). The ideal case has the PD as native affine
+- **MuJoCo** (as installed): RK4 at dt = 1 ms in ``mujoco.rollout``, with 1 thread (8 rollouts
+  in one call) and with 2 threads (a batch of the same size as ours). The ideal case has the PD as native affine
   actuators. The realistic twin (``stewart_env.mujoco_model``, ``actuator=``) has the realistic
   actuator as MuJoCo's ``filter`` dynamics with ``ctrlrange`` and ``forcerange``, driven by a
   command sequence given in advance: MuJoCo cannot lag the output of its affine PD, and a PD
   computed in a Python control callback would cost more than the step itself, so this is MuJoCo's
   cost of the physics alone and the ratio against it is conservative.
-- **This project**: ``simulate`` (one rollout, the scalar kernel, one thread) and ``simulate_batch``
+- **This project**: ``simulate`` (8 rollouts one after another, each a call with its setup: the
+  scalar kernel, one thread) and ``simulate_batch``
   (the block kernel, both cores), default accuracy (RK4 1 ms with the start-up refinement),
   ideal and under the realistic preset's actuator and sensor (4.4 kN, 6.4 ms lag, a 1 kHz sampled
   controller with encoder noise and a one-sample delay); StewartGainSchedule-v1's native vector env
@@ -57,6 +58,7 @@ KP = np.array([9.623, 8.055, 7.939, 6.487, 7.755, 3.323]) * 1e5
 KD = np.array([1.745, 2.461, 5.006, 3.452, 3.264, 1.203]) * 1e4
 ACT = {"force_limit": 4400.0, "time_constant": 0.0064}
 REAL = {"actuator": ACT, "control_period": 1e-3, "sensor": {"length_noise": 1e-6, "rate_noise": 1.4e-3, "delay": 1e-3}}
+N_SINGLE = 8  # the one-thread items: 8 rollouts one after another, on both sides (the same work)
 GA_CODE = """
 import time, numpy as np
 from stewart_env import StewartModel, missions, simulate_batch
@@ -98,7 +100,7 @@ def mujoco_items(model, nbatch: int) -> tuple[dict, float]:
         mujoco.mj_getState(mjm, d, state0, spec)
         ctrl = np.tile(ctrl_row, (1, nstep, 1))
         d1, d2 = [mujoco.MjData(mjm)], [mujoco.MjData(mjm) for _ in range(2)]
-        n1 = 8
+        n1 = N_SINGLE
         s1, s2 = np.tile(state0, (n1, 1)), np.tile(state0, (nbatch, 1))
         out[f"mujoco_{name}_1thread"] = (lambda m=mjm, d=d1, s=s1, c=ctrl: rollout.rollout(m, d, s, c, nstep=nstep), float(n1))
         out[f"mujoco_{name}_2threads"] = (lambda m=mjm, d=d2, s=s2, c=ctrl: rollout.rollout(m, d, s, c, nstep=nstep), float(nbatch))
@@ -196,8 +198,8 @@ def main() -> None:
     K64, D64 = np.tile(KP, (nvec, 1)), np.tile(KD, (nvec, 1))
     items, dz = mujoco_items(model, nbatch)
     items.update({
-        "ours_single_ideal": (lambda: simulate(model, KP, KD, mission, t_end=T, record=False), T),
-        "ours_single_realistic": (lambda: simulate(model, KP, KD, mission, t_end=T, record=False, **REAL), T),
+        "ours_single_ideal": (lambda: [simulate(model, KP, KD, mission, t_end=T, record=False) for _ in range(N_SINGLE)], T * N_SINGLE),
+        "ours_single_realistic": (lambda: [simulate(model, KP, KD, mission, t_end=T, record=False, **REAL) for _ in range(N_SINGLE)], T * N_SINGLE),
         "ours_batch_ideal": (lambda: simulate_batch(model, K, D, mission, t_end=T), T * nbatch),
         "ours_batch_realistic": (lambda: simulate_batch(model, K, D, mission, t_end=T, **REAL), T * nbatch),
         "ours_batch_64": (lambda: simulate_batch(model, K64, D64, mission, t_end=T), T * nvec),

@@ -816,6 +816,7 @@ class RolloutBatch:
         self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
         self._rollouts: list[Rollout | None] = [None] * N
         self._loaded = np.zeros(N, bool)
+        self._refs_seen: list = []
         self._kp_last = np.zeros((N, 6))
         self._running_cost = running_cost
         self._obs_spec = observe
@@ -826,7 +827,7 @@ class RolloutBatch:
         if rollout.started:
             raise ValueError("load a rollout that has not started")
         ref = rollout._s["ref"]
-        same = ref is self._ref or (
+        same = ref is self._ref or any(r is ref for r in self._refs_seen) or (
             ref.const == self._ref.const and ref.A == self._ref.A and np.array_equal(ref.dnorm, self._ref.dnorm)
             and np.array_equal(ref.L, self._ref.L) and np.array_equal(ref.dL, self._ref.dL) and np.array_equal(ref.pose, self._ref.pose)
         )  # fmt: skip
@@ -846,6 +847,10 @@ class RolloutBatch:
         self._Fff[i] = rollout._Fff
         if self._noises.L.shape[1]:
             self._noises.L[i], self._noises.dL[i] = rollout._noise.L, rollout._noise.dL
+        if ref is not self._ref and not any(r is ref for r in self._refs_seen):
+            # a reference found equal (each env's setup cache holds its own): the next load of it is
+            # an identity test (the objects are kept, so their ids stay theirs)
+            self._refs_seen = self._refs_seen[-(2 * self.n - 1) :] + [ref]
         self.k[i] = 0
         self._cont[i] = False
         self.started[i] = False
