@@ -112,13 +112,18 @@ def _leg_target_pose(model: StewartModel, L1: np.ndarray, q0: np.ndarray, n_path
         return q
 
 
+def _is_real(v: Any) -> bool:
+    """Whether ``v`` is a real number (a bool, a string, an array or a model is not)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def leg_step(model: StewartModel, amplitude: float = 0.1, direction: Any = None, start: Any = None) -> Mission:
     """All six leg references stepped by ``amplitude * direction`` (m) from the start lengths.
 
     ``direction`` defaults to ones (a heave step) and is scaled to max-abs 1, so ``amplitude`` is
     the largest leg step and the normalising size of the cost.
     """
-    if not np.isfinite(amplitude) or amplitude == 0:
+    if not _is_real(amplitude) or not np.isfinite(amplitude) or amplitude == 0:
         raise ValueError(f"amplitude must be a finite non-zero length (m), got {amplitude!r}")
     d = np.ones(6) if direction is None else np.asarray(direction, float)
     if d.shape != (6,) or not np.all(np.isfinite(d)) or not np.any(d):
@@ -168,7 +173,7 @@ def circle(period: float = 4.0, radius: float = 0.01, height: float = 1.0, cente
     ``center`` (a pose, e.g. a machine's home) the circle starts there instead, in the same
     horizontal plane and orientation."""
     for k, v in (("period", period), ("radius", radius), ("height", height)):
-        if not np.isfinite(v) or (k != "radius" and v <= 0):
+        if not _is_real(v) or not np.isfinite(v) or (k != "radius" and v <= 0):
             raise ValueError(f"{k} must be a finite positive number, got {v!r}")
     if center is not None:
         c = _check_pose("center", center)

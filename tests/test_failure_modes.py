@@ -250,6 +250,19 @@ def test_model_refuses_unphysical_values(kwargs, match):
         StewartModel.table1(**kwargs)
 
 
+def test_missions_name_a_value_that_is_not_a_number():
+    from stewart_env import missions
+
+    model = StewartModel.table1()
+    with pytest.raises(ValueError, match=r"period must be a finite positive number, got StewartModel"):
+        missions.circle(model)  # the model where the period goes: a ValueError naming it, not numpy's TypeError
+    with pytest.raises(ValueError, match=r"radius must be a finite positive number, got '0.01'"):
+        missions.circle(radius="0.01")
+    with pytest.raises(ValueError, match=r"amplitude must be a finite non-zero length \(m\), got True"):
+        missions.leg_step(model, True)
+    assert missions.leg_step(model, np.float64(0.05)).leg_target is not None  # numpy scalars are numbers
+
+
 # ---------------------------------------------------------------- stale compiled physics
 
 
