@@ -313,13 +313,18 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
             xdot[12 + i] = W[_OLAG * LANES + i]
     if n_ok < 6:
         return FAIL_SINGULAR
-    # the legs' sums, leg by leg in order (each entry's additions in the order of a leg loop)
-    for i in range(6):
-        for r in range(6):
-            h[r] -= W[(_DH + r) * LANES + i]
-        for r in range(6):
-            for c in range(6):
-                M[r, c] -= W[(_DM + 6 * r + c) * LANES + i]
+    # the legs' sums: each entry's subtractions in leg order, as a leg-by-leg loop makes them
+    for r in range(6):
+        a = h[r]
+        for i in range(6):
+            a -= W[(_DH + r) * LANES + i]
+        h[r] = a
+    for r in range(6):
+        for c in range(6):
+            a = M[r, c]
+            for i in range(6):
+                a -= W[(_DM + 6 * r + c) * LANES + i]
+            M[r, c] = a
     # solve M v_dot = -h (h now holds bias minus leg forces) by Cholesky, in place in M
     for j in range(6):
         s = M[j, j]
