@@ -220,15 +220,17 @@ def main() -> None:
     med = {k: float(np.median([r[k] for r in rounds])) for k in rounds[0]}
 
     # scaling of simulate_batch from 1 to 1024 rollouts (1: the scalar kernel)
-    scaling = {}
-    for n in [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024]:
-        if args.quick and n > 256:
-            break
-        Kn = np.tile(KP, (n, 1)) * np.exp(np.random.default_rng(n).normal(0, 0.2, (n, 6)))
-        Dn = np.tile(KD, (n, 1))
-        simulate_batch(model, Kn, Dn, mission, t_end=T)
-        best = min(timed(lambda: simulate_batch(model, Kn, Dn, mission, t_end=T)) for _ in range(3 if n <= 256 else 2))
-        scaling[n] = n * T / best
+    # (passes over every size, the best of each kept: a drift of the machine's speed during the
+    # sweep then spreads over the sizes instead of bending the curve)
+    sizes = [n for n in [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024] if not (args.quick and n > 256)]
+    gains_n = {n: (np.tile(KP, (n, 1)) * np.exp(np.random.default_rng(n).normal(0, 0.2, (n, 6))), np.tile(KD, (n, 1))) for n in sizes}
+    best_s = {n: np.inf for n in sizes}
+    for _ in range(1 if args.quick else 3):
+        for n in sizes:
+            Kn, Dn = gains_n[n]
+            simulate_batch(model, Kn, Dn, mission, t_end=T)
+            best_s[n] = min(best_s[n], timed(lambda: simulate_batch(model, Kn, Dn, mission, t_end=T)))
+    scaling = {n: n * T / best_s[n] for n in sizes}
     peak = max(scaling.values())
     saturates = min(n for n, v in scaling.items() if v >= 0.9 * peak)
     where = breakdown(model, 64 if args.quick else 256)
