@@ -612,9 +612,10 @@ class Rollout:
     @property
     def _rk(self) -> K.RolloutKernel:
         """The compiled view of this rollout's arrays (the kernel's handle)."""
-        if self._rk_view is None:
-            self._rk_view = self._kernel()
-        return self._rk_view
+        rk = getattr(self, "_rk_view", None)  # (absent from a rollout pickled by an older version)
+        if rk is None:
+            rk = self._rk_view = self._kernel()
+        return rk
 
     def _kernel(self) -> K.RolloutKernel:
         c0, span = self._box_terms if self._box_terms is not None else (np.zeros(12), np.zeros(12))
