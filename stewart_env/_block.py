@@ -131,13 +131,19 @@ def rhs_block(wk, B, P, g, real, lag):
     # platform inertia in base axes: R Ip R^T, and the bias
     for l in range(WB):
         mp = wk[_MP * WB + l]
-        for a in range(3):
-            for b in range(3):
-                s = 0.0
-                for c in range(3):
-                    for d in range(3):
-                        s += wk[(_R + 3 * a + c) * WB + l] * wk[(_IP + 3 * c + d) * WB + l] * wk[(_R + 3 * b + d) * WB + l]
-                wk[(_M + 6 * (3 + a) + 3 + b) * WB + l] = s
+        for a in range(3):  # each product R[a, c] Ip[c, d] made once for the row's three entries
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            for c in range(3):
+                for d in range(3):
+                    p = wk[(_R + 3 * a + c) * WB + l] * wk[(_IP + 3 * c + d) * WB + l]
+                    s0 += p * wk[(_R + d) * WB + l]
+                    s1 += p * wk[(_R + 3 + d) * WB + l]
+                    s2 += p * wk[(_R + 6 + d) * WB + l]
+            wk[(_M + 6 * (3 + a) + 3) * WB + l] = s0
+            wk[(_M + 6 * (3 + a) + 4) * WB + l] = s1
+            wk[(_M + 6 * (3 + a) + 5) * WB + l] = s2
         for a in range(3):
             for b in range(6):
                 wk[(_M + 6 * a + b) * WB + l] = 0.0
@@ -275,7 +281,8 @@ def rhs_block(wk, B, P, g, real, lag):
             wk[(_H + 3) * WB + l] -= ry * fz - rz * fy
             wk[(_H + 4) * WB + l] -= rz * fx - rx * fz
             wk[(_H + 5) * WB + l] -= rx * fy - ry * fx
-            # Y = X [r]x; M += S^T X S (the scalar kernel's order)
+            # Y = X [r]x; M += S^T X S (the scalar kernel's order; the lower triangle, all that the
+            # Cholesky factorisation reads)
             Y00 = X01 * rz - X02 * ry
             Y01 = X02 * rx - X00 * rz
             Y02 = X00 * ry - X01 * rx
@@ -287,40 +294,25 @@ def rhs_block(wk, B, P, g, real, lag):
             Y22 = X20 * ry - X21 * rx
             m = _M * WB + l
             wk[m + 0 * WB] += X00
-            wk[m + 3 * WB] -= Y00
             wk[m + 18 * WB] -= Y00
-            wk[m + 1 * WB] += X01
-            wk[m + 4 * WB] -= Y01
             wk[m + 24 * WB] -= Y01
-            wk[m + 2 * WB] += X02
-            wk[m + 5 * WB] -= Y02
             wk[m + 30 * WB] -= Y02
             wk[m + 6 * WB] += X10
-            wk[m + 9 * WB] -= Y10
             wk[m + 19 * WB] -= Y10
             wk[m + 7 * WB] += X11
-            wk[m + 10 * WB] -= Y11
             wk[m + 25 * WB] -= Y11
-            wk[m + 8 * WB] += X12
-            wk[m + 11 * WB] -= Y12
             wk[m + 31 * WB] -= Y12
             wk[m + 12 * WB] += X20
-            wk[m + 15 * WB] -= Y20
             wk[m + 20 * WB] -= Y20
             wk[m + 13 * WB] += X21
-            wk[m + 16 * WB] -= Y21
             wk[m + 26 * WB] -= Y21
             wk[m + 14 * WB] += X22
-            wk[m + 17 * WB] -= Y22
             wk[m + 32 * WB] -= Y22
             wk[m + 21 * WB] -= ry * Y20 - rz * Y10
             wk[m + 27 * WB] -= rz * Y00 - rx * Y20
             wk[m + 33 * WB] -= rx * Y10 - ry * Y00
-            wk[m + 22 * WB] -= ry * Y21 - rz * Y11
             wk[m + 28 * WB] -= rz * Y01 - rx * Y21
             wk[m + 34 * WB] -= rx * Y11 - ry * Y01
-            wk[m + 23 * WB] -= ry * Y22 - rz * Y12
-            wk[m + 29 * WB] -= rz * Y02 - rx * Y22
             wk[m + 35 * WB] -= rx * Y12 - ry * Y02
     # solve M v_dot = -h by Cholesky, in place in M (the lower triangle, as the scalar kernel)
     for l in range(WB):

@@ -50,7 +50,8 @@ class Legs(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Caller-owned buffers of the right-hand side: ``M`` (6, 6), ``h`` (6,) and ``lanes``, the
+    """Caller-owned buffers of the right-hand side: ``M`` (6, 6; its lower triangle ends as the
+    Cholesky factor of the mass matrix), ``h`` (6,) and ``lanes``, the
     legs' quantities in rows of :data:`LANES` doubles (the leg innermost)."""
 
     M: np.ndarray
@@ -122,15 +123,22 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     wx = cth * cps * phd - sps * thd
     wy = cth * sps * phd + cps * thd
     wz = -sth * phd + psd
-    # platform inertia in base axes: R Ip R^T
+    # platform inertia in base axes: R Ip R^T, entry (a, b) the sum over (c, d) of (R[a, c] Ip[c, d]) R[b, d]
+    # (each product R[a, c] Ip[c, d] made once for the three entries of row a)
     Rm = ((R00, R01, R02), (R10, R11, R12), (R20, R21, R22))
     for a in range(3):
-        for b in range(3):
-            s = 0.0
-            for c in range(3):
-                for d in range(3):
-                    s += Rm[a][c] * Ip[c, d] * Rm[b][d]
-            M[3 + a, 3 + b] = s
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for c in range(3):
+            for d in range(3):
+                p = Rm[a][c] * Ip[c, d]
+                s0 += p * Rm[0][d]
+                s1 += p * Rm[1][d]
+                s2 += p * Rm[2][d]
+        M[3 + a, 3] = s0
+        M[3 + a, 4] = s1
+        M[3 + a, 5] = s2
     for a in range(3):
         for b in range(6):
             M[a, b] = 0.0
@@ -275,26 +283,21 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
         W[(_DH + 3) * LANES + j] = ry * fz - rz * fy
         W[(_DH + 4) * LANES + j] = rz * fx - rx * fz
         W[(_DH + 5) * LANES + j] = rx * fy - ry * fx
-        # M += S^T X S, S = [I, -[r]x], as the entries to subtract: Y = X [r]x, where
-        # ([r]x)[b, c] = -eps_{bcd} r_d; -[r]x Y, row a of [r]x Y being r x (column entries)
+        # M += S^T X S, S = [I, -[r]x], as the entries to subtract (the lower triangle: all that
+        # the Cholesky factorisation reads): Y = X [r]x, where ([r]x)[b, c] = -eps_{bcd} r_d;
+        # -[r]x Y, row a of [r]x Y being r x (column entries)
         Y00, Y01, Y02 = X01 * rz - X02 * ry, X02 * rx - X00 * rz, X00 * ry - X01 * rx
         Y10, Y11, Y12 = X11 * rz - X12 * ry, X12 * rx - X10 * rz, X10 * ry - X11 * rx
         Y20, Y21, Y22 = X21 * rz - X22 * ry, X22 * rx - X20 * rz, X20 * ry - X21 * rx
-        W[(_DM + 0) * LANES + j], W[(_DM + 1) * LANES + j], W[(_DM + 2) * LANES + j] = -X00, -X01, -X02
-        W[(_DM + 6) * LANES + j], W[(_DM + 7) * LANES + j], W[(_DM + 8) * LANES + j] = -X10, -X11, -X12
+        W[(_DM + 0) * LANES + j] = -X00
+        W[(_DM + 6) * LANES + j], W[(_DM + 7) * LANES + j] = -X10, -X11
         W[(_DM + 12) * LANES + j], W[(_DM + 13) * LANES + j], W[(_DM + 14) * LANES + j] = -X20, -X21, -X22
-        W[(_DM + 3) * LANES + j], W[(_DM + 4) * LANES + j], W[(_DM + 5) * LANES + j] = Y00, Y01, Y02
-        W[(_DM + 9) * LANES + j], W[(_DM + 10) * LANES + j], W[(_DM + 11) * LANES + j] = Y10, Y11, Y12
-        W[(_DM + 15) * LANES + j], W[(_DM + 16) * LANES + j], W[(_DM + 17) * LANES + j] = Y20, Y21, Y22
         W[(_DM + 18) * LANES + j], W[(_DM + 24) * LANES + j], W[(_DM + 30) * LANES + j] = Y00, Y01, Y02
         W[(_DM + 19) * LANES + j], W[(_DM + 25) * LANES + j], W[(_DM + 31) * LANES + j] = Y10, Y11, Y12
         W[(_DM + 20) * LANES + j], W[(_DM + 26) * LANES + j], W[(_DM + 32) * LANES + j] = Y20, Y21, Y22
         W[(_DM + 21) * LANES + j] = ry * Y20 - rz * Y10
-        W[(_DM + 22) * LANES + j] = ry * Y21 - rz * Y11
-        W[(_DM + 23) * LANES + j] = ry * Y22 - rz * Y12
         W[(_DM + 27) * LANES + j] = rz * Y00 - rx * Y20
         W[(_DM + 28) * LANES + j] = rz * Y01 - rx * Y21
-        W[(_DM + 29) * LANES + j] = rz * Y02 - rx * Y22
         W[(_DM + 33) * LANES + j] = rx * Y10 - ry * Y00
         W[(_DM + 34) * LANES + j] = rx * Y11 - ry * Y01
         W[(_DM + 35) * LANES + j] = rx * Y12 - ry * Y02
@@ -320,7 +323,7 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
             a -= W[(_DH + r) * LANES + i]
         h[r] = a
     for r in range(6):
-        for c in range(6):
+        for c in range(r + 1):
             a = M[r, c]
             for i in range(6):
                 a -= W[(_DM + 6 * r + c) * LANES + i]
