@@ -33,6 +33,16 @@ class Mission:
     params: dict = field(default_factory=dict)
     _poses: dict = field(default_factory=dict, compare=False, repr=False)  # leg target -> pose, per geometry
 
+    def __post_init__(self) -> None:
+        # the arrays are the mission's own and read-only, as the frozen fields are: what is
+        # derived from them (the target pose here, a simulation's set-up) stays valid
+        for name in ("leg_target", "start"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.array(value, float)
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+
     @property
     def constant(self) -> bool:
         return self.kind == "step"

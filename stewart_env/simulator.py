@@ -491,7 +491,7 @@ def simulate(model: StewartModel, kp: Any, kd: Any, mission: Mission, options: S
     """
     opts = _options(options, kw)
     kp6, kd6 = _gains("kp", kp), _gains("kd", kd)
-    setup = _setup(model, mission, opts)
+    setup, _ = _cached_setup(model, mission, opts, _SETUPS)
     if len(_actuators(opts.actuator, None)) != 1:
         raise ValueError("simulate takes one actuator; per-rollout actuators go to simulate_batch")
     rec, metrics, _ = _run(model, kp6[None], kd6[None], setup, record)
@@ -513,22 +513,46 @@ def simulate_batch(
     kpN, kdN = _batch_gains("kp", kp), _batch_gains("kd", kd)
     if kpN.shape != kdN.shape:
         raise ValueError(f"kp and kd must have the same shape, got {kpN.shape} and {kdN.shape}")
-    setup = _setup(model, mission, opts)
+    setup, _ = _cached_setup(model, mission, opts, _SETUPS)
     acts = _actuators(opts.actuator, kpN.shape[0])
     rec, metrics, _ = _run(model, kpN, kdN, setup, record, payload, acts)
     return [_trajectory(rec, metrics, n, setup, record) for n in range(kpN.shape[0])]
 
 
+def _options_key(opts: SimOptions) -> tuple | None:
+    """A hashable stand-in for ``opts`` by value, its noise seed left out (dicts, lists and arrays
+    frozen), or None when a field holds something else (such options are not cached)."""
+
+    def freeze(v: Any) -> Any:
+        if isinstance(v, dict):
+            return ("dict",) + tuple(sorted((str(k), freeze(x)) for k, x in v.items()))
+        if isinstance(v, (list, tuple)):
+            return ("seq",) + tuple(freeze(x) for x in v)
+        if isinstance(v, np.ndarray):
+            return ("array", v.dtype.str, v.shape, v.tobytes())
+        hash(v)
+        return v
+
+    try:
+        return tuple(freeze(getattr(opts, f.name)) for f in dataclasses.fields(opts) if f.name != "noise_seed")
+    except TypeError:
+        return None
+
+
+#: The set-ups of recent simulate and simulate_batch calls (a tuner evaluates many gains on one
+#: model, mission and options); see _cached_setup.
+_SETUPS: dict = {}
+
+
 def _cached_setup(model: StewartModel, mission: Mission, opts: SimOptions, cache: dict | None) -> tuple[dict, np.ndarray]:
     """``(setup, feed-forward)`` of a rollout, from ``cache`` when it holds this very model and
-    mission with the same options (the sensor's noise seed aside, which is put in)."""
+    mission with the same options (the sensor's noise seed aside, which is put in). Both are
+    immutable (the model's and the mission's arrays are read-only), so what was derived from
+    them stays valid while they are held here."""
     key = None
     if cache is not None:
-        try:
-            key = (id(model), id(mission), opts.replace(noise_seed=0))
-            hash(key)
-        except TypeError:  # options with unhashable values (a start pose array) are not cached
-            key = None
+        ok = _options_key(opts)
+        key = None if ok is None else (id(model), id(mission), ok)
     hit = cache.get(key) if key is not None else None
     if hit is not None and hit[0] is model and hit[1] is mission:
         return dict(hit[2], noise_seed=opts.noise_seed), hit[3]

@@ -195,3 +195,35 @@ def test_interval_rollout_equals_simulate(table1, case):
     np.testing.assert_array_equal(split.q, one.q)
     with pytest.raises(RuntimeError, match="finished"):
         r.advance(PAPER_KP, PAPER_KD, 10)
+
+
+def test_setup_cache_is_keyed_by_value(table1):
+    """simulate keeps the set-ups of recent calls (model, mission, options): options equal by
+    value share one, options that differ in any field (here the actuator's limit, given as a
+    dict) do not, and every call equals a call that found the cache empty."""
+    from stewart_env import simulator
+
+    mis = missions.leg_step(table1, 0.1)
+    kp, kd = np.full(6, 5e5), np.full(6, 2e4)
+    runs = {}
+    for limit in (4400.0, 3000.0, 4400.0):
+        simulator._SETUPS.clear()
+        cold = simulate(table1, kp, kd, mis, t_end=0.3, actuator={"force_limit": limit}, record=False)
+        warm = simulate(table1, kp, kd, mis, t_end=0.3, actuator={"force_limit": limit}, record=False)
+        assert warm.metrics == cold.metrics
+        runs.setdefault(limit, []).append(warm.metrics)
+    assert runs[4400.0][0] == runs[4400.0][1]
+    assert runs[3000.0][0]["peak_force"] <= 3000.0 < runs[4400.0][0]["peak_force"]  # the limit was not taken from a cached set-up
+
+
+def test_mission_arrays_are_read_only(table1):
+    """A mission is immutable (what is derived from it, such as a simulation's set-up, stays valid)."""
+    mis = missions.leg_step(table1, 0.1)
+    for arr in (mis.leg_target, mis.start):
+        if arr is not None:
+            with pytest.raises(ValueError, match="read-only"):
+                arr[0] = 1.0
+    target = np.array(mis.leg_target)
+    copy = missions.Mission("copy", "step", leg_target=target)
+    target[0] += 0.05  # the caller's array is copied, not held
+    assert copy.leg_target[0] != target[0]
