@@ -602,6 +602,38 @@ def _advance_many(active, states, legs, K0, K1, CONT, KP, KD, FffN, ref, machine
 
 
 @njit(cache=True)
+def prepare_interval(rows, loaded, acc, started, k, n_steps, steps, K1):
+    """Before a batch interval of ``steps`` steps: ``K1[n] = min(k[n] + steps, n_steps)`` for every
+    row, and the rows of ``rows`` that run (loaded, not failed, not started at the horizon).
+    Returns ``(live, ok)``; ``ok`` is False when a row of ``rows`` holds no rollout."""
+    for n in range(k.shape[0]):
+        K1[n] = min(k[n] + steps, n_steps)
+    live = np.empty(rows.shape[0], np.int64)
+    m = 0
+    for j in range(rows.shape[0]):
+        n = rows[j]
+        if not loaded[n]:
+            return live[:0], False
+        if acc[n, _A_STATUS] == STATUS_OK and not (started[n] and k[n] >= n_steps):
+            live[m] = n
+            m += 1
+    return live[:m], True
+
+
+@njit(cache=True)
+def finish_interval(live, acc, k, K1, cont, started, kp_last, kp, dt):
+    """After a batch interval: each row of ``live`` stands at ``K1[n]`` (or, failed, at the step of
+    its last scored state), continues from there and remembers its gains."""
+    for j in range(live.shape[0]):
+        n = live[j]
+        k[n] = K1[n] if acc[n, _A_STATUS] == STATUS_OK else np.int64(np.rint(acc[n, _A_T] / dt))
+        cont[n] = True
+        started[n] = True
+        for i in range(6):
+            kp_last[n, i] = kp[n, i]
+
+
+@njit(cache=True)
 def _observe_many(rows, L, dL, K, ref, dt, spec, obs):
     """:func:`_observe` for rows ``rows`` of a batch (``L``, ``dL`` (N, 6), steps ``K`` (N,)) into ``obs[n, :13]``."""
     for j in range(rows.shape[0]):

@@ -843,6 +843,9 @@ class RolloutBatch:
         self._loaded = np.zeros(N, bool)
         self._refs_seen: list = []
         self._kp_last = np.zeros((N, 6))
+        self._all_rows = np.arange(N)
+        self._K1 = np.zeros(N, np.int64)
+        self._acts = ActuatorParams(self._flim, self._tau)  # views: load() writes the rows in place
         self._running_cost = running_cost
         self._obs_spec = observe
 
@@ -935,13 +938,12 @@ class RolloutBatch:
         """Run ``k`` steps (fewer at the horizon) on the loaded rows ``rows`` (default all) that are
         not done, with gains ``kp[n]``, ``kd[n]`` (N, 6; checked by the caller: finite, >= 0).
         Returns the rows that ran."""
-        rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
-        loaded = self._loaded[rows]
-        if not loaded.all():
-            raise ValueError(f"rows {rows[~loaded].tolist()} hold no rollout (load one first)")
-        live = rows[~self.done[rows]]
+        rows = self._all_rows if rows is None else np.asarray(rows, np.int64)
+        K1 = self._K1
+        live, ok = K.prepare_interval(rows, self._loaded, self._states.acc, self.started, self.k, self.n_steps, int(k), K1)
+        if not ok:
+            raise ValueError(f"rows {rows[~self._loaded[rows]].tolist()} hold no rollout (load one first)")
         if live.size:
-            K1 = np.minimum(self.k + int(k), self.n_steps)
             if live.size < _block.WB:  # the scalar kernel, a rollout per thread
                 ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
                 acts = None if ideal else ActuatorParams(self._flim, self._tau)
@@ -951,13 +953,9 @@ class RolloutBatch:
             else:  # blocks of rollouts in SIMD lanes, the same numbers
                 _block.advance_blocks(
                     live, self._states, self._legs, (self.k, K1, self._cont), (kp, kd), self._Fff, self._ref, self._machines, self._plan,
-                    ActuatorParams(self._flim, self._tau), self._noises,
+                    self._acts, self._noises,
                 )  # fmt: skip
-            failed = self.failed[live]
-            self.k[live] = np.where(failed, np.rint(K.acc_time(self._states.acc[live]) / self.dt).astype(np.int64), K1[live])
-            self._cont[live] = True
-            self.started[live] = True
-            self._kp_last[live] = kp[live]
+            K.finish_interval(live, self._states.acc, self.k, K1, self._cont, self.started, self._kp_last, kp, self.dt)
         return live
 
     def observation(self, out: np.ndarray, rows: np.ndarray) -> np.ndarray:

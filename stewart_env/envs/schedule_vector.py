@@ -105,26 +105,24 @@ class StewartGainScheduleVectorEnv(VectorEnv):
                 self._obs[i], env_infos[i] = self._reset_slot(i, None, None)
         else:
             stepping = np.arange(N)
-        for i in stepping.tolist():
-            if self.envs[i]._needs_reset:
-                raise RuntimeError("call reset() before step()")
-            if not self._loaded[i]:
-                self._start_slot(i, kp[i])
+        if any(self.envs[i]._needs_reset for i in stepping.tolist()):
+            raise RuntimeError("call reset() before step()")
+        for i in stepping[~self._loaded[stepping]].tolist():
+            self._start_slot(i, kp[i])
         st = stepping
         b = self._batch
         live = b.advance(self._steps, kp, kd, st)
         if live.size:
             b.observation(self._obs, live)
-        live_mask = np.zeros(N, bool)
-        live_mask[live] = True
-        for i in stepping[~live_mask[stepping]].tolist():  # done before this step (a hold start without an equilibrium)
-            self._obs[i] = self.envs[i]._obs()
+        if live.size != st.size:
+            ran = np.zeros(N, bool)
+            ran[live] = True
+            for i in st[~ran[st]].tolist():  # done before this step (a hold start without an equilibrium)
+                self._obs[i] = self.envs[i]._obs()
         failed = b.failed
         total = b.cost_so_far
-        done = b.done
-        step_mask = np.zeros(N, bool)
-        step_mask[st] = True
-        ending = np.flatnonzero(step_mask & done)
+        done = failed | (b.started & (b.k >= b.n_steps))  # b.done, from the same status
+        ending = st[done[st]]
         t = b.t
         finals: dict[int, dict] = {}
         for i in ending.tolist():
