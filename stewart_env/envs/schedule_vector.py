@@ -60,10 +60,12 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self._obs = np.zeros((N,) + self.single_observation_space.shape, np.float32)
         self._autoreset = np.zeros(N, dtype=bool)
         self._loaded = np.zeros(N, dtype=bool)
+        self._needs_reset = np.ones(N, dtype=bool)  # each slot's env._needs_reset, as an array
 
     # ------------------------------------------------------------------ per-episode work, per slot
     def _reset_slot(self, i: int, seed: int | None, options: dict | None):
         obs, info = self.envs[i].reset(seed=seed, options=options)
+        self._needs_reset[i] = False
         self._batch.clear(i)
         self._loaded[i] = False
         self._cost_so_far[i] = 0.0
@@ -105,7 +107,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
                 self._obs[i], env_infos[i] = self._reset_slot(i, None, None)
         else:
             stepping = np.arange(N)
-        if any(self.envs[i]._needs_reset for i in stepping.tolist()):
+        if self._needs_reset[stepping].any():
             raise RuntimeError("call reset() before step()")
         for i in stepping[~self._loaded[stepping]].tolist():
             self._start_slot(i, kp[i])
@@ -131,6 +133,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             info.update(env._episode_info(kp[i], kd[i], r.result(), bool(clipped[i])))
             env._last_info = info
             env._needs_reset = True
+            self._needs_reset[i] = True
             total[i] = info["cost"]
             finals[i] = info
         rewards[st] = -(total[st] - self._cost_so_far[st])
