@@ -542,13 +542,17 @@ def _options_key(opts: SimOptions) -> tuple | None:
 #: The set-ups of recent simulate and simulate_batch calls (a tuner evaluates many gains on one
 #: model, mission and options); see _cached_setup.
 _SETUPS: dict = {}
+#: A set-up whose reference arrays take more than this many bytes is not kept (a long tracking
+#: mission: 1 MB is about 3.5 s at dt = 1 ms), so that a cache of 64 holds at most 64 MB.
+_CACHED_SETUP_BYTES = 1 << 20
 
 
 def _cached_setup(model: StewartModel, mission: Mission, opts: SimOptions, cache: dict | None) -> tuple[dict, np.ndarray]:
     """``(setup, feed-forward)`` of a rollout, from ``cache`` when it holds this very model and
     mission with the same options (the sensor's noise seed aside, which is put in). Both are
     immutable (the model's and the mission's arrays are read-only), so what was derived from
-    them stays valid while they are held here."""
+    them stays valid while they are held here. A set-up larger than ``_CACHED_SETUP_BYTES`` is
+    made anew each time instead of kept."""
     key = None
     if cache is not None:
         ok = _options_key(opts)
@@ -558,7 +562,7 @@ def _cached_setup(model: StewartModel, mission: Mission, opts: SimOptions, cache
         return dict(hit[2], noise_seed=opts.noise_seed), hit[3]
     s = _setup(model, mission, opts)
     Fff = _feedforward(model, s, np.array([model.payload]))[0]
-    if key is not None:
+    if key is not None and s["Lr"].nbytes + s["dLr"].nbytes + s["pose"].nbytes <= _CACHED_SETUP_BYTES:
         if len(cache) >= 64:  # random draws give a new machine every episode
             cache.clear()
         cache[key] = (model, mission, s, Fff)  # the objects too: their ids stay theirs while cached

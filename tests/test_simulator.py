@@ -227,3 +227,17 @@ def test_mission_arrays_are_read_only(table1):
     copy = missions.Mission("copy", "step", leg_target=target)
     target[0] += 0.05  # the caller's array is copied, not held
     assert copy.leg_target[0] != target[0]
+
+
+def test_setup_cache_does_not_keep_long_missions(table1):
+    """A long tracking mission's references (here 4 s of a circle at 1 ms, 1.15 MB) are made anew
+    on each call instead of kept, so the module's cache stays small; a short one is kept."""
+    from stewart_env import simulator
+
+    simulator._SETUPS.clear()
+    kp, kd = np.full(6, 5e5), np.full(6, 2e4)
+    short, long = missions.circle(period=1.0), missions.circle(period=4.0)
+    simulate(table1, kp, kd, short, t_end=1.0, record=False)
+    simulate(table1, kp, kd, long, t_end=4.0, record=False)
+    kept = [entry[1] for entry in simulator._SETUPS.values()]
+    assert any(m is short for m in kept) and not any(m is long for m in kept)
