@@ -950,7 +950,7 @@ class RolloutBatch:
         if live.size:
             if live.size < _block.WB:  # the scalar kernel, a rollout per thread
                 ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
-                acts = None if ideal else ActuatorParams(self._flim, self._tau)
+                acts = None if ideal else self._acts
                 K._advance_many(
                     live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
                 )  # fmt: skip

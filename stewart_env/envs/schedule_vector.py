@@ -123,7 +123,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
                 self._obs[i] = self.envs[i]._obs()
         failed = b.failed
         total = b.cost_so_far
-        done = failed | (b.started & (b.k >= b.n_steps))  # b.done, from the same status
+        done = b.done
         ending = st[done[st]]
         t = b.t
         finals: dict[int, dict] = {}
