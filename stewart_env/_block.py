@@ -54,9 +54,14 @@ from ._kernel import (
     STATUS_STROKE,
     Recording,
     State,
+    _advance_many,
     _finalize,
+    _observe,
+    finish_interval,
     new_accumulator,
+    prepare_interval,
 )
+from .gains import _map_action
 
 WB = block_width()  # lanes a block: a compile-time constant of every kernel below
 
@@ -775,3 +780,60 @@ def advance_blocks(active, states, legs, span, gains, FffN, ref, machines, plan,
     n_blocks = (active.shape[0] + WB - 1) // WB
     for b in prange(n_blocks):
         _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises)
+
+
+# ---------------------------------------------------------------------------- a RolloutBatch's interval, one call
+@njit(cache=True)
+def advance_batch(bk, rows, steps, KP, KD):
+    """One interval of ``steps`` steps (fewer at the horizon) for the rows ``rows`` of a
+    :class:`~stewart_env._kernel.BatchKernel` that are loaded and not done, with gains ``KP``,
+    ``KD`` (N, 6): :func:`~stewart_env._kernel.prepare_interval`, the rows in SIMD blocks
+    (:func:`advance_blocks`) or, fewer than a block, a rollout per thread
+    (:func:`~stewart_env._kernel._advance_many`, ideal actuators in their own specialisation), and
+    :func:`~stewart_env._kernel.finish_interval`. Returns ``(live, ok)``: the rows that ran, and
+    False (nothing run) when a row of ``rows`` holds no rollout."""
+    st = bk.states
+    live, ok = prepare_interval(rows, bk.loaded, st.acc, bk.started, bk.k, bk.plan.n_steps, steps, bk.K1)
+    if not ok or live.shape[0] == 0:
+        return live, ok
+    if live.shape[0] < WB:
+        flim, tau = bk.acts.flim, bk.acts.tau
+        ideal = True
+        for n in range(flim.shape[0]):
+            if not (np.isinf(flim[n]) and tau[n] == 0.0):
+                ideal = False
+        bk.runs[1] += 1
+        if ideal:
+            _advance_many(live, st, bk.legs, bk.k, bk.K1, bk.cont, KP, KD, bk.Fff, bk.ref, bk.machines, bk.plan, None, bk.noises)
+        else:
+            _advance_many(live, st, bk.legs, bk.k, bk.K1, bk.cont, KP, KD, bk.Fff, bk.ref, bk.machines, bk.plan, bk.acts, bk.noises)
+    else:
+        bk.runs[0] += 1
+        advance_blocks(live, st, bk.legs, (bk.k, bk.K1, bk.cont), (KP, KD), bk.Fff, bk.ref, bk.machines, bk.plan, bk.acts, bk.noises)
+    finish_interval(live, st.acc, bk.k, bk.K1, bk.cont, bk.started, bk.kp_last, KP, bk.plan.dt)
+    return live, ok
+
+
+@njit(cache=True)
+def step_batch(bk, rows, actions, steps, obs):
+    """The gain-schedule step of the rows ``rows`` in one call: each row's action ``actions[n]``
+    (12 values) mapped into ``bk.kp[n]``, ``bk.kd[n]`` (:func:`stewart_env.gains._map_action`,
+    its flags into ``bk.flags[n]``), :func:`advance_batch` and the observation of the rows that ran
+    into ``obs[n, :13]``. Returns ``(live, status)``: status 0; 1 when a row of ``rows`` holds no
+    rollout; 2 when an action is not finite. With status 1 or 2 nothing was run."""
+    bad = False
+    for j in range(rows.shape[0]):
+        n = rows[j]
+        f = _map_action(actions[n], bk.c0, bk.span, bk.kp[n], bk.kd[n])
+        bk.flags[n] = f
+        bad |= f == 2
+    if bad:
+        return rows[:0], 2
+    live, ok = advance_batch(bk, rows, steps, bk.kp, bk.kd)
+    if not ok:
+        return live, 1
+    L, dL = bk.legs.L, bk.legs.dL
+    for j in range(live.shape[0]):
+        n = live[j]
+        _observe(L[n], dL[n], bk.k[n], bk.ref, bk.plan.dt, bk.spec, obs[n])
+    return live, 0

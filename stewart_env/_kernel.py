@@ -123,6 +123,32 @@ _RK_FIELDS = ("state", "legs", "Fff", "ref", "machine", "plan", "act", "noise", 
 structref.define_proxy(RolloutKernel, _RolloutKernelType, list(_RK_FIELDS))
 
 
+@structref.register
+class _BatchKernelType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class BatchKernel(structref.StructRefProxy):
+    """A :class:`~stewart_env.simulator.RolloutBatch`'s kernel data in one object (a numba
+    ``structref``), so that an interval of every row is one short call (a call's arguments are
+    checked and unpacked one array at a time: the batch's three dozen arrays cost 20 us a call):
+    the rows' :class:`State` s, :class:`~stewart_env._fast.Legs`, coarse steps ``k``, interval ends
+    ``K1``, continuation and start flags, the loaded rows, the last gains ``kp_last``, the
+    feed-forward ``Fff``, the shared :class:`Reference`, the machines, the :class:`Plan`, the
+    actuators (arrays), the :class:`Noise`; for the gain-schedule step the gains ``kp``, ``kd``
+    the actions map to, their ``flags``, the gain map ``c0``, ``span`` and the :class:`ObsSpec`; and
+    ``runs``, the count of intervals run in SIMD blocks (``runs[0]``) and a rollout per thread
+    (``runs[1]``)."""
+
+
+_BK_FIELDS = (
+    "states", "legs", "k", "K1", "cont", "started", "loaded", "kp_last", "Fff", "ref", "machines", "plan", "acts", "noises",
+    "kp", "kd", "flags", "c0", "span", "spec", "runs",
+)  # fmt: skip
+structref.define_proxy(BatchKernel, _BatchKernelType, list(_BK_FIELDS))
+
+
 # indices of the running-metrics vector ``acc`` that carries a rollout between intervals
 _A_T, _A_IAE, _A_SPREV, _A_MK, _A_OVER, _A_T10, _A_T90, _A_PEAK = 0, 1, 2, 3, 4, 5, 6, 7
 _A_TMAX, _A_TSUM, _A_OMAX, _A_NEV, _A_NREC, _A_FLEG, _A_FVAL, _A_STATUS, _A_HPREV = 8, 9, 10, 11, 12, 13, 14, 15, 16

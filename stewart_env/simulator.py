@@ -820,7 +820,9 @@ class RolloutBatch:
     mission and plan (the kernel's :class:`~stewart_env._kernel.Reference` and ``Plan``).
     """
 
-    def __init__(self, n: int, template: Rollout, *, running_cost: RunningCost | None = None, observe: ObsSpec | None = None):
+    def __init__(
+        self, n: int, template: Rollout, *, running_cost: RunningCost | None = None, observe: ObsSpec | None = None, gain_box: GainBox | None = None,
+    ):  # fmt: skip
         if int(n) < 1:
             raise ValueError(f"n must be >= 1, got {n!r}")
         if template.record:
@@ -852,6 +854,17 @@ class RolloutBatch:
         self._acts = ActuatorParams(self._flim, self._tau)  # views: load() writes the rows in place
         self._running_cost = running_cost
         self._obs_spec = observe
+        self._box_terms = gain_box._log_terms() if gain_box is not None else None
+        self._kp, self._kd = np.zeros((N, 6)), np.zeros((N, 6))  # the gains step_actions maps to
+        self._flags = np.zeros(N, np.int64)
+        self._runs = np.zeros(2, np.int64)  # intervals run in blocks, and a rollout per thread
+        c0, span = self._box_terms if self._box_terms is not None else (np.zeros(12), np.zeros(12))
+        spec = observe if observe is not None else ObsSpec(1.0, 1.0, 1.0, 1.0)
+        self._bk = K.BatchKernel(
+            self._states, self._legs, self.k, self._K1, self._cont, self.started, self._loaded, self._kp_last, self._Fff, self._ref, self._machines,
+            self._plan, self._acts, self._noises, self._kp, self._kd, self._flags, np.ascontiguousarray(c0, float), np.ascontiguousarray(span, float),
+            ObsSpec(*(float(v) for v in spec)), self._runs,
+        )  # one object holding every array above (the same arrays): an interval is one short call
 
     # ------------------------------------------------------------------ rows
     def load(self, i: int, rollout: Rollout) -> None:
@@ -942,25 +955,52 @@ class RolloutBatch:
         """Run ``k`` steps (fewer at the horizon) on the loaded rows ``rows`` (default all) that are
         not done, with gains ``kp[n]``, ``kd[n]`` (N, 6; checked by the caller: finite, >= 0).
         Returns the rows that ran."""
-        rows = self._all_rows if rows is None else np.asarray(rows, np.int64)
-        K1 = self._K1
-        live, ok = K.prepare_interval(rows, self._loaded, self._states.acc, self.started, self.k, self.n_steps, int(k), K1)
+        rows = self._rows(rows)
+        live, ok = _block.advance_batch(self._bk, rows, int(k), kp, kd)
         if not ok:
             raise ValueError(f"rows {rows[~self._loaded[rows]].tolist()} hold no rollout (load one first)")
-        if live.size:
-            if live.size < _block.WB:  # the scalar kernel, a rollout per thread
-                ideal = bool(np.all(np.isinf(self._flim)) and np.all(self._tau == 0.0))
-                acts = None if ideal else self._acts
-                K._advance_many(
-                    live, self._states, self._legs, self.k, K1, self._cont, kp, kd, self._Fff, self._ref, self._machines, self._plan, acts, self._noises,
-                )  # fmt: skip
-            else:  # blocks of rollouts in SIMD lanes, the same numbers
-                _block.advance_blocks(
-                    live, self._states, self._legs, (self.k, K1, self._cont), (kp, kd), self._Fff, self._ref, self._machines, self._plan,
-                    self._acts, self._noises,
-                )  # fmt: skip
-            K.finish_interval(live, self._states.acc, self.k, K1, self._cont, self.started, self._kp_last, kp, self.dt)
         return live
+
+    def step_actions(self, actions: np.ndarray, k: int, out: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`Rollout.step_action` for the rows ``rows`` (default all) in one compiled call:
+        each row's action ``actions[n]`` (``actions`` (N, 12), float32 or float64) mapped into the
+        gains of ``gain_box`` (clipped to [-1, 1]; then :attr:`gains`), ``k`` steps on those rows
+        that are not done (:meth:`advance`) and their :meth:`observation` into ``out[n, :13]``.
+        Returns ``(live, flags)``: the rows that ran, and per row 0, 1 when its action was clipped,
+        or 2 when a component is not finite; with any 2 nothing was run (``live`` is empty)."""
+        N = self.n
+        if self._box_terms is None or self._obs_spec is None:
+            raise ValueError("step_actions needs gain_box= and observe= at construction")
+        if not (isinstance(actions, np.ndarray) and actions.shape == (N, 12) and actions.dtype.char in "fd"):
+            raise ValueError(f"actions must be a float32 or float64 array of shape ({N}, 12), got {getattr(actions, 'shape', type(actions))}")
+        if not (isinstance(out, np.ndarray) and out.ndim == 2 and out.shape[0] == N and out.shape[1] >= 13 and out.dtype.char in "fd"):
+            raise ValueError(f"out must be a float array of shape ({N}, >= 13), got {getattr(out, 'shape', type(out))}")
+        rows = self._rows(rows)
+        live, status = _block.step_batch(self._bk, rows, actions, int(k), out)
+        if status == 1:
+            raise ValueError(f"rows {rows[~self._loaded[rows]].tolist()} hold no rollout (load one first)")
+        return live, self._flags
+
+    @property
+    def kernel_runs(self) -> dict[str, int]:
+        """How the intervals so far ran: ``{"blocks": n, "scalar": m}``, the calls that advanced
+        their rows in SIMD blocks (at least a block's width of rows) and those that ran a rollout
+        per thread."""
+        runs = self._runs
+        return {"blocks": int(runs[0]), "scalar": int(runs[1])}
+
+    @property
+    def gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(kp, kd)`` (N, 6) that the last :meth:`step_actions` mapped its actions to (rows it stepped)."""
+        return self._kp, self._kd
+
+    def _rows(self, rows: Any) -> np.ndarray:
+        if rows is None:
+            return self._all_rows
+        r = np.asarray(rows, np.int64)
+        if r.ndim != 1 or (r.size and (r.min() < 0 or r.max() >= self.n)):
+            raise ValueError(f"rows must be a 1-d array of row indices in [0, {self.n}), got {np.asarray(rows).tolist()}")
+        return r
 
     def observation(self, out: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """:meth:`Rollout.observation` of rows ``rows`` (started) into ``out[n, :13]``."""

@@ -180,9 +180,8 @@ def test_vector_envs_of_more_than_a_block_equal_sync(env_id, extra, monkeypatch)
     from stewart_env import _block
 
     calls = []
-    for name in ("rollout_blocks", "advance_blocks"):
-        kernel = getattr(_block, name)
-        monkeypatch.setattr(_block, name, lambda *a, _k=kernel, _n=name: (calls.append(_n), _k(*a))[1])
+    kernel = _block.rollout_blocks  # whole rollouts (StewartPD-v1's batches), called from Python
+    monkeypatch.setattr(_block, "rollout_blocks", lambda *a: (calls.append("rollout_blocks"), kernel(*a))[1])
     n = WB + 2
     kw = dict(preset="realistic", horizon=0.1, payload_range=(0.0, 100.0), **extra)
     vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
@@ -195,4 +194,6 @@ def test_vector_envs_of_more_than_a_block_equal_sync(env_id, extra, monkeypatch)
         rv, rs = vec.step(act), sync.step(act)
         for k in range(4):
             np.testing.assert_array_equal(rv[k], rs[k])
+    if env_id == "StewartGainSchedule-v1":  # its intervals, advanced by one compiled call each
+        calls += ["advance_blocks"] * vec.unwrapped._batch.kernel_runs["blocks"]
     assert calls  # the blocks ran

@@ -171,6 +171,50 @@ def test_rollout_batch_rows_equal_separate_rollouts(table1, rng):
         assert a.metrics == pytest.approx(b.metrics, nan_ok=True, rel=0, abs=0)
 
 
+def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng):
+    """The batch's gain-schedule step (actions mapped, advanced and observed in one call) gives
+    every row exactly its own :meth:`Rollout.step_action`: gains, clip flags, state,
+    observation and cost; an action that is not finite runs nothing; rows fewer than a block run
+    one rollout per thread, and ``kernel_runs`` says so."""
+    from stewart_env.gains import TABLE1_BOX
+
+    mis = missions.leg_step(table1, 0.1)
+    acts = [None, {"force_limit": 4400.0, "time_constant": 0.0064}, None]
+    kw = dict(t_end=0.2, running_cost=RunningCost(1.0), observe=_spec(table1), gain_box=TABLE1_BOX)
+
+    def make(i):
+        return Rollout(table1, mis, actuator=acts[i], **kw)
+
+    batch = RolloutBatch(3, make(0), running_cost=RunningCost(1.0), observe=_spec(table1), gain_box=TABLE1_BOX)
+    loners = [make(i) for i in range(3)]
+    for i in range(3):
+        batch.load(i, make(i))
+    obs, one = np.zeros((3, 23), np.float32), np.zeros(23, np.float32)
+    nan = np.zeros((3, 12), np.float32)
+    nan[1, 4] = np.nan
+    live, flags = batch.step_actions(nan, 10, obs)
+    assert live.size == 0 and flags[1] == 2 and not batch.started.any()  # nothing ran
+    while not batch.done.all():
+        a = rng.uniform(-1.2, 1.2, (3, 12)).astype(np.float32)  # some components clipped
+        live, flags = batch.step_actions(a, 10, obs)
+        kp, kd = batch.gains
+        for i in live.tolist():
+            f, kp1, kd1 = loners[i].step_action(a[i], 10, one)
+            assert flags[i] == f
+            np.testing.assert_array_equal(kp[i], kp1)
+            np.testing.assert_array_equal(kd[i], kd1)
+            np.testing.assert_array_equal(obs[i, :13], one[:13])
+            assert batch.k[i] == loners[i].k and batch.cost_so_far[i] == loners[i].cost_so_far
+            np.testing.assert_array_equal(batch.legs.F[i], loners[i].legs.F)
+    assert batch.kernel_runs == {"blocks": 0, "scalar": 20}
+    for i in range(3):
+        assert batch.rollout(i).result().metrics == pytest.approx(loners[i].result().metrics, nan_ok=True, rel=0, abs=0)
+    with pytest.raises(ValueError, match="shape \\(3, 12\\)"):
+        batch.step_actions(np.zeros((2, 12)), 10, obs)
+    with pytest.raises(ValueError, match="row indices in \\[0, 3\\)"):
+        batch.advance(5, np.full((3, 6), 1e5), np.full((3, 6), 1e4), rows=[0, 3])
+
+
 def test_rollout_api_refuses_misuse(table1):
     mis = missions.leg_step(table1, 0.1)
     r = Rollout(table1, mis, t_end=0.1)

@@ -52,7 +52,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self.task = e0.task
         # the shared mission and plan (every slot has the same task); a probe rollout sizes the batch
         probe = e0._start_rollout(np.full(6, e0.gain_box.centre[0]))
-        self._batch = RolloutBatch(N, probe, running_cost=e0._running_cost, observe=e0._obs_spec)
+        self._batch = RolloutBatch(N, probe, running_cost=e0._running_cost, observe=e0._obs_spec, gain_box=self.task.gain_box)
         self._n = probe.n_steps
         self._steps = e0._steps_per_action
         self._features = np.zeros((N, self.task.n_features), np.float32)
@@ -96,10 +96,12 @@ class StewartGainScheduleVectorEnv(VectorEnv):
 
     def step(self, actions: Any):
         N = self.num_envs
+        if (
+            type(actions) is np.ndarray and actions.shape == (N, 12) and actions.dtype.char in "fd"
+            and self._loaded.all() and not self._autoreset.any() and not self._needs_reset.any()
+        ):  # fmt: skip
+            return self._step_all(actions)
         kp, kd, clipped = self._decode(actions)
-        rewards = np.zeros(N)
-        terminated = np.zeros(N, dtype=bool)
-        truncated = np.zeros(N, dtype=bool)
         env_infos: list = [None] * N
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             stepping = np.flatnonzero(~self._autoreset)
@@ -121,6 +123,18 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             ran[live] = True
             for i in st[~ran[st]].tolist():  # done before this step (a hold start without an equilibrium)
                 self._obs[i] = self.envs[i]._obs()
+        return self._results(kp, kd, clipped, stepping, env_infos)
+
+    def _results(self, kp: np.ndarray, kd: np.ndarray, clipped: np.ndarray, stepping: np.ndarray, env_infos: list):
+        """The step's returns once the slots ``stepping`` have run (``env_infos``: those of the
+        slots reset instead, under ``NEXT_STEP``): rewards, ends, the final infos and, under
+        ``SAME_STEP``, the resets of the slots that ended."""
+        N = self.num_envs
+        b = self._batch
+        st = stepping
+        rewards = np.zeros(N)
+        terminated = np.zeros(N, dtype=bool)
+        truncated = np.zeros(N, dtype=bool)
         failed = b.failed
         total = b.cost_so_far
         done = b.done
@@ -159,6 +173,33 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         infos = merge_infos(self, env_infos)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _step_all(self, actions: np.ndarray):
+        """The common step, every slot mid-episode: map, advance and observe in one compiled call."""
+        N = self.num_envs
+        b = self._batch
+        live, flags = b.step_actions(actions, self._steps, self._obs)
+        if live.size == 0 and (flags == 2).any():
+            check_action(actions, (N,) + self.single_action_space.shape, name="actions")  # raises, naming the component
+        kp, kd = b.gains
+        clipped = flags == 1
+        if live.size != N:  # rows done before this step (a hold start without an equilibrium)
+            ran = np.zeros(N, bool)
+            ran[live] = True
+            for i in np.flatnonzero(~ran).tolist():
+                self._obs[i] = self.envs[i]._obs()
+        failed = b.failed
+        if b.done.any():
+            return self._results(kp, kd, clipped, b._all_rows, [None] * N)
+        total = b.cost_so_far
+        rewards = -(total - self._cost_so_far)
+        self._cost_so_far = total
+        infos = {
+            "kp": kp.copy(), "_kp": np.ones(N, bool), "kd": kd.copy(), "_kd": np.ones(N, bool),
+            "t": b.t.astype(float), "_t": np.ones(N, bool), "action_clipped": clipped, "_action_clipped": np.ones(N, bool),
+            "failure": np.full(N, None, dtype=object), "_failure": np.ones(N, bool),
+        }  # fmt: skip
+        return self._obs.copy(), rewards, failed, np.zeros(N, bool), infos
 
     def render(self):
         for i in range(self.num_envs):
