@@ -632,6 +632,23 @@ class Rollout:
         self._plan = s["plan"]._replace(record=self.record)
         self._rk_view: K.RolloutKernel | None = None  # built when first advanced (a batch row never is)
 
+    def _fresh_copy(self) -> "Rollout":
+        """A new rollout equal to this one as built (it must not have started): the same model,
+        mission, options, start state and noise, shared (they are only read), and state, legs and
+        recording of its own. An env whose next episode has the same set-up takes one instead of
+        building the rollout again (a tenth of the time)."""
+        if self._started:
+            raise RuntimeError("only a rollout that has not started can be copied fresh")
+        new = object.__new__(Rollout)
+        new.__dict__.update(self.__dict__)
+        st = self._state
+        new._state = State(st.x.copy(), st.acc.copy(), st.Fhold.copy(), np.empty_like(st.Lh), np.empty_like(st.dLh), np.empty_like(st.Ch))
+        new._legs = Legs(np.empty(6), np.empty(6), np.empty(6), np.empty(6))
+        if self.record:  # (a rollout that does not record never writes its one-row recording)
+            new._rec = Recording(*(np.zeros(a.shape) for a in self._rec))
+        new._rk_view = None
+        return new
+
     def __getstate__(self) -> dict:
         d = self.__dict__.copy()
         d["_rk_view"] = None  # the compiled view of the same arrays, rebuilt when next needed
@@ -847,7 +864,7 @@ class RolloutBatch:
         self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
         self._rollouts: list[Rollout | None] = [None] * N
         self._loaded = np.zeros(N, bool)
-        self._refs_seen: list = []
+        self._refs_seen: dict = {}  # id -> a reference found equal to the template's (kept)
         self._kp_last = np.zeros((N, 6))
         self._all_rows = np.arange(N)
         self._K1 = np.zeros(N, np.int64)
@@ -872,7 +889,7 @@ class RolloutBatch:
         if rollout.started:
             raise ValueError("load a rollout that has not started")
         ref = rollout._s["ref"]
-        same = ref is self._ref or any(r is ref for r in self._refs_seen) or (
+        same = ref is self._ref or id(ref) in self._refs_seen or (
             ref.const == self._ref.const and ref.A == self._ref.A and np.array_equal(ref.dnorm, self._ref.dnorm)
             and np.array_equal(ref.L, self._ref.L) and np.array_equal(ref.dL, self._ref.dL) and np.array_equal(ref.pose, self._ref.pose)
         )  # fmt: skip
@@ -892,10 +909,12 @@ class RolloutBatch:
         self._Fff[i] = rollout._Fff
         if self._noises.L.shape[1]:
             self._noises.L[i], self._noises.dL[i] = rollout._noise.L, rollout._noise.dL
-        if ref is not self._ref and not any(r is ref for r in self._refs_seen):
+        if ref is not self._ref and id(ref) not in self._refs_seen:
             # a reference found equal (each env's setup cache holds its own): the next load of it is
             # an identity test (the objects are kept, so their ids stay theirs)
-            self._refs_seen = self._refs_seen[-(2 * self.n - 1) :] + [ref]
+            if len(self._refs_seen) >= 2 * self.n:
+                self._refs_seen.clear()
+            self._refs_seen[id(ref)] = ref
         self.k[i] = 0
         self._cont[i] = False
         self.started[i] = False

@@ -369,6 +369,46 @@ def test_schedule_vector_entry_point_equals_sync(mode, kw):
     assert costs >= n  # every slot finished at least one episode
 
 
+def test_merge_infos_builds_what_gymnasium_builds():
+    """The native vector envs' ``merge_infos`` (key by key) against gymnasium's own
+    ``VectorEnv._add_info`` (slot by slot) on episode-end infos and resets as the envs make them,
+    with keys some slots lack, ints then floats, None and strings, arrays, nested dicts,
+    ``final_obs`` and a key that is a dict in one slot only: the same keys in the same order, the
+    same masks, dtypes and values."""
+    from stewart_env.envs.vector import merge_infos
+
+    vec = gym.make_vec("StewartGainSchedule-v1", num_envs=4, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP)
+    venv = vec.unwrapped
+
+    def gym_merge(env_infos):
+        out: dict = {}
+        for i, info in enumerate(env_infos):
+            for part in info if isinstance(info, tuple) else (info,):
+                out = venv._add_info(out, part, i)
+        return out
+
+    def same(a, b):
+        assert list(a) == list(b)
+        for k in a:
+            if isinstance(a[k], dict):
+                same(a[k], b[k])
+            else:
+                assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+                assert all(x is y or np.array_equal(x, y) for x, y in zip(a[k].ravel() if a[k].dtype != object else a[k], b[k].ravel() if b[k].dtype != object else b[k])), k
+
+    end = {"kp": np.ones(6), "t": 0.5, "cost": 2, "failure": None, "objective": "horizon", "settled": True, "sources": {"a": 1.0}}
+    infos = [
+        ({"final_obs": np.zeros(3, np.float32), "final_info": end}, {"payload": 0.0, "sources": {"a": "x"}}),
+        {"kp": np.full(6, 2.0), "t": 1, "action_clipped": False, "failure": None},
+        ({"final_obs": np.ones(3, np.float32), "final_info": dict(end, cost=2.5, failure="stroke", extra=np.int64(3))}, {"payload": 7.5, "sources": {}}),
+        {"kp": np.full(6, 3.0), "t": 0.25, "action_clipped": True, "failure": None, "note": "late"},
+    ]
+    same(merge_infos(venv, infos), gym_merge(infos))
+    mixed = [{"a": {"b": 1}}, {"a": 2.0}, {}, {}]  # gymnasium's own way for a key that is a dict in one slot only
+    assert repr(merge_infos(venv, mixed)) == repr(gym_merge(mixed))
+    vec.close()
+
+
 def test_sb3_trains_on_the_native_schedule_vector_env():
     from stable_baselines3 import PPO
 

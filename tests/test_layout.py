@@ -215,6 +215,28 @@ def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng
         batch.advance(5, np.full((3, 6), 1e5), np.full((3, 6), 1e4), rows=[0, 3])
 
 
+def test_a_fresh_copy_of_a_rollout_runs_as_a_new_one(table1):
+    """``Rollout._fresh_copy`` (what the gain-schedule env takes when an episode repeats the last
+    set-up): each copy runs exactly as a rollout built anew, and neither touches the original or
+    the other copy (their state is their own)."""
+    mis = missions.leg_step(table1, 0.1)
+    sensor = {"length_noise": 1e-6, "rate_noise": 1.4e-3, "delay": 1e-3}
+    kw = dict(t_end=0.2, actuator={"force_limit": 4400.0, "time_constant": 0.0064}, control_period=1e-3, sensor=sensor, noise_seed=5)
+    built = Rollout(table1, mis, **kw)
+    x0 = built._state.x.copy()
+    a, b = built._fresh_copy(), built._fresh_copy()
+    new = Rollout(table1, mis, **kw)
+    for r, gains in ((a, (1e5, 1e4)), (new, (1e5, 1e4)), (b, (3e5, 2e4))):
+        while not r.done:
+            r.advance(10, *gains)
+    assert a.result().metrics == pytest.approx(new.result().metrics, nan_ok=True, rel=0, abs=0)
+    assert b.result().metrics != pytest.approx(a.result().metrics, nan_ok=True, rel=0, abs=0)
+    assert not built.started and built.k == 0
+    np.testing.assert_array_equal(built._state.x, x0)
+    with pytest.raises(RuntimeError, match="not started"):
+        a._fresh_copy()
+
+
 def test_rollout_api_refuses_misuse(table1):
     mis = missions.leg_step(table1, 0.1)
     r = Rollout(table1, mis, t_end=0.1)

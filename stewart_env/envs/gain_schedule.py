@@ -84,6 +84,8 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._rollout: Rollout | None = None
         self._setup_cache: dict = {}  # the rollouts' references and feed-forward per episode task
+        self._pristine: tuple | None = None  # (model, mission, set-up key, a rollout as built) of the last new set-up
+        self._start_obs: tuple | None = None  # (model, mission, the start's leg reference and lengths)
         self._task_specs()
 
     def _task_specs(self) -> None:
@@ -102,20 +104,39 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         obs = np.empty(self.observation_space.shape, np.float32)  # float64 values rounded once, as astype would
         obs[13:] = self.episode.features
         self._obs_buf = obs
-        Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
-        observe_legs(Lr[0], dLr[0], self.model.inverse_kinematics(q0), np.zeros(6), 0.0, self._obs_spec, obs)
+        s = self._start_obs
+        if s is None or s[0] is not self.model or s[1] is not self.mission:  # (the same for every episode of one set-up)
+            Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
+            s = self._start_obs = (self.model, self.mission, Lr[0], dLr[0], self.model.inverse_kinematics(q0))
+        observe_legs(s[2], s[3], s[4], np.zeros(6), 0.0, self._obs_spec, obs)
         if self.render_mode == "human":
             self.render()
         return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
     def _start_rollout(self, kp: np.ndarray) -> Rollout:
         kw = self._sim_kwargs()
-        if kw.get("start") == "hold":
+        hold = kw.get("start") == "hold"
+        if hold:
             kw["hold_gains"] = kp
-        return Rollout(
+        key: tuple | None = (  # the episode's set-up by value (a hold start's gains too); model and mission by identity
+            self._running_cost, self._obs_spec, self.task.gain_box,
+            tuple(sorted((k, v) for k, v in kw.items() if k != "hold_gains")), np.asarray(kp, float).tobytes() if hold else None,
+        )  # fmt: skip
+        try:
+            hash(key)
+        except TypeError:
+            key = None
+        p = self._pristine
+        if key is not None and p is not None and p[0] is self.model and p[1] is self.mission and p[2] == key:
+            return p[3]._fresh_copy()  # the same set-up as an earlier episode's
+        r = Rollout(
             self.model, self.mission, setup_cache=self._setup_cache, running_cost=self._running_cost, observe=self._obs_spec,
             gain_box=self.task.gain_box, **kw,
         )  # fmt: skip
+        if key is None:
+            return r
+        self._pristine = (self.model, self.mission, key, r)  # kept as built: the next episode of this set-up copies it
+        return r._fresh_copy()
 
     def step(self, action: Any):
         if self._needs_reset:
