@@ -598,6 +598,15 @@ def _finalize(acc, Lh, Ch, n_steps, dt, A, band, centre, metrics):
 
 
 @njit(cache=True, parallel=True)
+def finalize_rows(rows, acc, Lh, Ch, k, dt, A, band, centres, metrics):
+    """:func:`_finalize` of the batch rows ``rows`` (row ``n`` at its step ``k[n]``, step size
+    ``A[j]`` and band centre ``centres[j]``) into ``metrics[j]``, in parallel."""
+    for j in prange(rows.shape[0]):
+        n = rows[j]
+        _finalize(acc[n], Lh[n], Ch[n], k[n], dt, A[j], band, centres[j], metrics[j])
+
+
+@njit(cache=True, parallel=True)
 def _rollout_batch(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics):
     """Whole rollouts, one per row of ``kp``, ``kd`` (N, 6), in parallel: rollout ``n`` starts at
     row ``n`` of ``x0`` and uses row ``n`` of the feed-forward ``FffN`` (R, n_ref, 6), the batch

@@ -937,6 +937,31 @@ class RolloutBatch:
                 r._last_kp = self._kp_last[i].copy()
         return r
 
+    def results(self, rows: Any) -> list[Trajectory]:
+        """:meth:`Rollout.result` of the rows ``rows`` (each holding a rollout), their metrics
+        finished in one parallel call (a rollout that found no start, or whose band centre is its
+        equilibrium, by its own :meth:`Rollout.result`)."""
+        rows = self._rows(rows)
+        out: list = [None] * rows.size
+        fast: list[int] = []
+        for j, i in enumerate(rows.tolist()):
+            r = self.rollout(i)
+            if r is None:
+                raise ValueError(f"row {i} holds no rollout")
+            if r.status == STATUS_NO_HOLD or (r._s["equilibrium_band"] and r._last_kp is not None):
+                out[j] = r.result()
+            else:
+                fast.append(j)
+        if fast:
+            sel = rows[fast]
+            metrics = np.zeros((len(fast), K.N_METRICS))
+            A = np.array([self._rollouts[i]._s["A"] for i in sel.tolist()], float)
+            st = self._states
+            K.finalize_rows(sel, st.acc, st.Lh, st.Ch, self.k, self.dt, A, SETTLING_BAND, np.full((len(fast), 6), np.nan), metrics)
+            for m, j in enumerate(fast):
+                out[j] = _trajectory(None, metrics, m, self._rollouts[int(rows[j])]._s, False)
+        return out
+
     # ------------------------------------------------------------------ where they stand (arrays over rows)
     @property
     def status(self) -> np.ndarray:

@@ -165,10 +165,12 @@ def test_rollout_batch_rows_equal_separate_rollouts(table1, rng):
             np.testing.assert_array_equal(obs[i], loners[i].observation())
             np.testing.assert_array_equal(batch.legs.F[i], loners[i].legs.F)
         step += 1
+    together = batch.results(np.arange(4))  # the metrics of every row finished in one call
     for i in range(4):
         a, b = batch.rollout(i).result(), loners[i].result()
-        assert a.failure == b.failure
+        assert a.failure == b.failure == together[i].failure
         assert a.metrics == pytest.approx(b.metrics, nan_ok=True, rel=0, abs=0)
+        assert together[i].metrics == pytest.approx(b.metrics, nan_ok=True, rel=0, abs=0)
 
 
 def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng):

@@ -141,10 +141,10 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         ending = st[done[st]]
         t = b.t
         finals: dict[int, dict] = {}
-        for i in ending.tolist():
-            r, env = b.rollout(i), self.envs[i]
-            info = {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": r.t, "action_clipped": bool(clipped[i]), "failure": None}
-            info.update(env._episode_info(kp[i], kd[i], r.result(), bool(clipped[i])))
+        for i, traj in zip(ending.tolist(), b.results(ending) if ending.size else ()):
+            env = self.envs[i]
+            info = {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": float(t[i]), "action_clipped": bool(clipped[i]), "failure": None}
+            info.update(env._episode_info(kp[i], kd[i], traj, bool(clipped[i])))
             env._last_info = info
             env._needs_reset = True
             self._needs_reset[i] = True
