@@ -597,6 +597,24 @@ def _finalize(acc, Lh, Ch, n_steps, dt, A, band, centre, metrics):
     metrics[_M_PEAKALL] = acc[_A_PEAKALL]
 
 
+@njit(cache=True)
+def batch_progress(acc, started, k, n_steps, dt):
+    """Where every row of a batch stands, in one call: ``(failed, done, t, iae)`` (N,) — the
+    arrays that :attr:`~stewart_env.simulator.RolloutBatch.failed`, ``done``, ``t`` and ``iae``
+    give one at a time, with the same numbers."""
+    N = k.shape[0]
+    failed = np.empty(N, np.bool_)
+    done = np.empty(N, np.bool_)
+    t = np.empty(N)
+    iae = np.empty(N)
+    for n in range(N):
+        failed[n] = np.int64(acc[n, _A_STATUS]) != STATUS_OK
+        done[n] = failed[n] or (started[n] and k[n] >= n_steps)
+        t[n] = k[n] * dt
+        iae[n] = acc[n, _A_IAE]
+    return failed, done, t, iae
+
+
 @njit(cache=True, parallel=True)
 def finalize_rows(rows, acc, Lh, Ch, k, dt, A, band, centres, metrics):
     """:func:`_finalize` of the batch rows ``rows`` (row ``n`` at its step ``k[n]``, step size

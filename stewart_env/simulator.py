@@ -989,6 +989,11 @@ class RolloutBatch:
             raise ValueError("cost_so_far needs running_cost= (a stewart_env.cost.RunningCost) at construction")
         return self._running_cost(K.acc_iae(self._states.acc))
 
+    def progress(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(failed, done, t, iae)`` of every row in one compiled call (new arrays): what
+        :attr:`failed`, :attr:`done`, :attr:`t` and :attr:`iae` give one by one."""
+        return K.batch_progress(self._states.acc, self.started, self.k, self.n_steps, self.dt)
+
     @property
     def legs(self) -> Legs:
         """Every row's legs at its last evaluated state ((N, 6) arrays)."""

@@ -61,6 +61,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self._autoreset = np.zeros(N, dtype=bool)
         self._loaded = np.zeros(N, dtype=bool)
         self._needs_reset = np.ones(N, dtype=bool)  # each slot's env._needs_reset, as an array
+        self._all_mid = False  # every slot loaded and mid-episode: the next step may take _step_all
 
     # ------------------------------------------------------------------ per-episode work, per slot
     def _reset_slot(self, i: int, seed: int | None, options: dict | None):
@@ -87,6 +88,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             self._obs[i], info = self._reset_slot(i, s, options)
             infos = self._add_info(infos, info, i)
         self._autoreset[:] = False
+        self._all_mid = False
         return self._obs.copy(), infos
 
     def _decode(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -96,11 +98,9 @@ class StewartGainScheduleVectorEnv(VectorEnv):
 
     def step(self, actions: Any):
         N = self.num_envs
-        if (
-            type(actions) is np.ndarray and actions.shape == (N, 12) and actions.dtype.char in "fd"
-            and self._loaded.all() and not self._autoreset.any() and not self._needs_reset.any()
-        ):  # fmt: skip
+        if self._all_mid and type(actions) is np.ndarray and actions.shape == (N, 12) and actions.dtype.char in "fd":
             return self._step_all(actions)
+        self._all_mid = False
         kp, kd, clipped = self._decode(actions)
         env_infos: list = [None] * N
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -161,6 +161,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
                 "failure": np.full(N, None, dtype=object), "_failure": np.ones(N, bool),
             }  # fmt: skip
             self._autoreset = terminated | truncated
+            self._all_mid = bool(self._loaded.all() and not self._autoreset.any() and not self._needs_reset.any())
             return self._obs.copy(), rewards, terminated, truncated, infos
         for i in stepping.tolist():
             info = finals.get(i) or {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": float(t[i]), "action_clipped": bool(clipped[i]), "failure": None}
@@ -172,6 +173,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
                 env_infos[i] = info
         infos = merge_infos(self, env_infos)
         self._autoreset = terminated | truncated
+        self._all_mid = False
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def _step_all(self, actions: np.ndarray):
@@ -188,15 +190,16 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             ran[live] = True
             for i in np.flatnonzero(~ran).tolist():
                 self._obs[i] = self.envs[i]._obs()
-        failed = b.failed
-        if b.done.any():
+        failed, done, t, iae = b.progress()
+        if done.any():
             return self._results(kp, kd, clipped, b._all_rows, [None] * N)
-        total = b.cost_so_far
+        total = self._batch._running_cost(iae)
         rewards = -(total - self._cost_so_far)
         self._cost_so_far = total
+        self._all_mid = True
         infos = {
             "kp": kp.copy(), "_kp": np.ones(N, bool), "kd": kd.copy(), "_kd": np.ones(N, bool),
-            "t": b.t.astype(float), "_t": np.ones(N, bool), "action_clipped": clipped, "_action_clipped": np.ones(N, bool),
+            "t": t, "_t": np.ones(N, bool), "action_clipped": clipped, "_action_clipped": np.ones(N, bool),
             "failure": np.full(N, None, dtype=object), "_failure": np.ones(N, bool),
         }  # fmt: skip
         return self._obs.copy(), rewards, failed, np.zeros(N, bool), infos
