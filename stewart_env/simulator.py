@@ -429,13 +429,30 @@ def _noise(setup: dict, N: int) -> tuple[np.ndarray, np.ndarray]:
         keys = [[int(sd), 0] for sd in seeds]
     else:
         keys = [[int(seeds), n] for n in range(N)]
+    cache_key = (tuple(map(tuple, keys)), S, float(sensor.length_noise), float(sensor.rate_noise))
+    hit = _NOISES.get(cache_key)
+    if hit is not None:
+        return hit
     nL = np.empty((N, S, 6))
     ndL = np.empty((N, S, 6))
     for n, key in enumerate(keys):
         rng = np.random.default_rng(key)
         nL[n] = rng.normal(0.0, 1.0, (S, 6)) * sensor.length_noise
         ndL[n] = rng.normal(0.0, 1.0, (S, 6)) * sensor.rate_noise
+    size = 2 * nL.nbytes
+    if size <= _CACHED_NOISE_BYTES // 4:
+        if len(_NOISES) >= 32 or size + sum(2 * v[0].nbytes for v in _NOISES.values()) > _CACHED_NOISE_BYTES:
+            _NOISES.clear()
+        _NOISES[cache_key] = (nL, ndL)
     return nL, ndL
+
+
+#: Recent sensor-noise draws by their seeds, sample count and noise sizes (a tuner evaluates many
+#: gains with one seed: 12,012 normal draws cost about 0.2 ms of a 3 ms realistic rollout). They
+#: are a function of the key alone and no kernel writes them, so they are shared; at most 32
+#: entries and 64 MB.
+_NOISES: dict = {}
+_CACHED_NOISE_BYTES = 64 << 20
 
 
 def _run(model, kp, kd, setup, record, payloads=None, actuators=None):

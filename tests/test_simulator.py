@@ -241,3 +241,31 @@ def test_setup_cache_does_not_keep_long_missions(table1):
     simulate(table1, kp, kd, long, t_end=4.0, record=False)
     kept = [entry[1] for entry in simulator._SETUPS.values()]
     assert any(m is short for m in kept) and not any(m is long for m in kept)
+
+
+def test_noise_draws_are_kept_by_their_seeds(table1):
+    """The sensor noise of a seed is drawn once and then served from the module's cache: a warm
+    call equals a cold one to the last bit (the draws are a function of the seeds alone), another
+    seed draws its own noise, and a batch's noise is keyed by all of its seeds."""
+    from stewart_env import simulator
+
+    kw = dict(t_end=0.2, record=False, control_period=1e-3, sensor={"length_noise": 1e-6, "rate_noise": 1.4e-3, "delay": 1e-3})
+    kp, kd = np.full(6, 5e5), np.full(6, 2e4)
+    mis = missions.leg_step(table1, 0.1)
+    simulator._NOISES.clear()
+    cold = simulate(table1, kp, kd, mis, noise_seed=3, **kw)
+    assert len(simulator._NOISES) == 1
+    warm = simulate(table1, kp, kd, mis, noise_seed=3, **kw)
+    assert warm.metrics == pytest.approx(cold.metrics, nan_ok=True, rel=0, abs=0)
+    other = simulate(table1, kp, kd, mis, noise_seed=4, **kw)
+    assert len(simulator._NOISES) == 2 and other.metrics["iae"] != cold.metrics["iae"]
+    K, D = np.tile(kp, (3, 1)), np.tile(kd, (3, 1))
+    batch = simulate_batch(table1, K, D, mis, noise_seed=[3, 4, 5], **kw)
+    assert batch[0].metrics == pytest.approx(cold.metrics, nan_ok=True, rel=0, abs=0)
+    assert batch[1].metrics == pytest.approx(other.metrics, nan_ok=True, rel=0, abs=0)
+    again = simulate_batch(table1, K, D, mis, noise_seed=[3, 4, 5], **kw)
+    assert [t.metrics["iae"] for t in again] == [t.metrics["iae"] for t in batch]
+    nL, ndL = next(iter(simulator._NOISES.values()))
+    fresh = np.random.default_rng([3, 0])
+    np.testing.assert_array_equal(nL[0], fresh.normal(0.0, 1.0, nL[0].shape) * 1e-6)
+    np.testing.assert_array_equal(ndL[0], fresh.normal(0.0, 1.0, ndL[0].shape) * 1.4e-3)
