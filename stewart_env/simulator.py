@@ -892,13 +892,33 @@ class RolloutBatch:
         self._kp, self._kd = np.zeros((N, 6)), np.zeros((N, 6))  # the gains step_actions maps to
         self._flags = np.zeros(N, np.int64)
         self._runs = np.zeros(2, np.int64)  # intervals run in blocks, and a rollout per thread
+        self._bk = self._kernel_data()
+
+    def _kernel_data(self) -> K.BatchKernel:
+        """One object holding every array of the batch (the same arrays): an interval is one short call."""
         c0, span = self._box_terms if self._box_terms is not None else (np.zeros(12), np.zeros(12))
-        spec = observe if observe is not None else ObsSpec(1.0, 1.0, 1.0, 1.0)
-        self._bk = K.BatchKernel(
+        spec = self._obs_spec if self._obs_spec is not None else ObsSpec(1.0, 1.0, 1.0, 1.0)
+        return K.BatchKernel(
             self._states, self._legs, self.k, self._K1, self._cont, self.started, self._loaded, self._kp_last, self._Fff, self._ref, self._machines,
             self._plan, self._acts, self._noises, self._kp, self._kd, self._flags, np.ascontiguousarray(c0, float), np.ascontiguousarray(span, float),
             ObsSpec(*(float(v) for v in spec)), self._runs,
-        )  # one object holding every array above (the same arrays): an interval is one short call
+        )  # fmt: skip
+
+    def __getstate__(self) -> dict:
+        d = self.__dict__.copy()
+        del d["_bk"]  # the compiled view of the same arrays, rebuilt on unpickling
+        return d
+
+    def __setstate__(self, d: dict) -> None:
+        self.__dict__.update(d)
+        self._acts = ActuatorParams(self._flim, self._tau)
+        st, lg = self._states, self._legs
+        for i, r in enumerate(self._rollouts):  # each loaded rollout looks at its row again (pickle copies views)
+            if r is not None:
+                r._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
+                r._legs = Legs(lg.L[i], lg.dL[i], lg.F[i], lg.U[i])
+                r._rk_view = None
+        self._bk = self._kernel_data()
 
     # ------------------------------------------------------------------ rows
     def load(self, i: int, rollout: Rollout) -> None:

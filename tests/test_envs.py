@@ -369,6 +369,28 @@ def test_schedule_vector_entry_point_equals_sync(mode, kw):
     assert costs >= n  # every slot finished at least one episode
 
 
+def test_schedule_vector_env_pickles_mid_episode():
+    """The native schedule vector env pickled mid-episode (its batch's compiled view is rebuilt,
+    and each slot's rollout looks at its batch row again) steps on exactly as the original, through
+    the episode's end and the resets."""
+    vec = gym.make_vec("StewartGainSchedule-v1", num_envs=3, vectorization_mode="vector_entry_point", horizon=0.1, autoreset_mode=AutoresetMode.SAME_STEP)
+    venv = vec.unwrapped
+    venv.reset(seed=2)
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        venv.step(rng.uniform(-1, 1, (3, 12)).astype(np.float32))
+    copy = pickle.loads(pickle.dumps(venv))
+    for _ in range(12):  # the episode ends at step 10
+        act = rng.uniform(-1, 1, (3, 12)).astype(np.float32)
+        a, b = venv.step(act), copy.step(act)
+        for k in range(4):
+            np.testing.assert_array_equal(a[k], b[k])
+        if "final_info" in a[4]:
+            np.testing.assert_array_equal(a[4]["final_info"]["cost"], b[4]["final_info"]["cost"])
+    assert copy._batch.rollout(0)._state.x.base is not None  # a view of the batch's row, not a copy
+    vec.close()
+
+
 def test_merge_infos_builds_what_gymnasium_builds():
     """The native vector envs' ``merge_infos`` (key by key) against gymnasium's own
     ``VectorEnv._add_info`` (slot by slot) on episode-end infos and resets as the envs make them,
