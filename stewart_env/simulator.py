@@ -852,6 +852,12 @@ class RolloutBatch:
     start: per-episode work) and handed to :meth:`load`, after which the rollout object looks at its
     row (its :meth:`Rollout.result` stays valid). Every loaded rollout must share the template's
     mission and plan (the kernel's :class:`~stewart_env._kernel.Reference` and ``Plan``).
+
+    Each of these is one compiled call over the rows: :meth:`advance` (gains given),
+    :meth:`step_actions` (actions mapped through ``gain_box``, advanced and observed: the
+    gain-schedule step), :meth:`progress` (status, end, time and IAE of every row) and
+    :meth:`results` (the metrics of finished rows, in parallel). ``running_cost`` gives
+    :attr:`cost_so_far`, ``observe`` :meth:`observation`.
     """
 
     def __init__(
@@ -1053,7 +1059,8 @@ class RolloutBatch:
         gains of ``gain_box`` (clipped to [-1, 1]; then :attr:`gains`), ``k`` steps on those rows
         that are not done (:meth:`advance`) and their :meth:`observation` into ``out[n, :13]``.
         Returns ``(live, flags)``: the rows that ran, and per row 0, 1 when its action was clipped,
-        or 2 when a component is not finite; with any 2 nothing was run (``live`` is empty)."""
+        or 2 when a component is not finite; with any 2 nothing was run (``live`` is empty). Rows
+        not in ``rows`` keep their flags and gains of before."""
         N = self.n
         if self._box_terms is None or self._obs_spec is None:
             raise ValueError("step_actions needs gain_box= and observe= at construction")
