@@ -918,13 +918,17 @@ class RolloutBatch:
     def __setstate__(self, d: dict) -> None:
         self.__dict__.update(d)
         self._acts = ActuatorParams(self._flim, self._tau)
-        st, lg = self._states, self._legs
         for i, r in enumerate(self._rollouts):  # each loaded rollout looks at its row again (pickle copies views)
             if r is not None:
-                r._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
-                r._legs = Legs(lg.L[i], lg.dL[i], lg.F[i], lg.U[i])
-                r._rk_view = None
+                self._link(i, r)
         self._bk = self._kernel_data()
+
+    def _link(self, i: int, rollout: Rollout) -> None:
+        """``rollout``'s state and legs become views of row ``i``."""
+        st, lg = self._states, self._legs
+        rollout._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
+        rollout._legs = Legs(lg.L[i], lg.dL[i], lg.F[i], lg.U[i])
+        rollout._rk_view = None  # rebuilt on the row's arrays when next needed
 
     # ------------------------------------------------------------------ rows
     def load(self, i: int, rollout: Rollout) -> None:
@@ -942,9 +946,7 @@ class RolloutBatch:
         st.x[i] = src.x
         st.acc[i] = src.acc
         st.Fhold[i] = src.Fhold
-        rollout._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
-        rollout._legs = Legs(self._legs.L[i], self._legs.dL[i], self._legs.F[i], self._legs.U[i])
-        rollout._rk_view = None  # rebuilt on the row's arrays when next needed
+        self._link(i, rollout)
         m = rollout._machine
         self._machines.legp[i], self._machines.mp[i], self._machines.Ip[i] = m.legp, m.mp, m.Ip
         act = rollout._act
@@ -1012,15 +1014,15 @@ class RolloutBatch:
 
     @property
     def failed(self) -> np.ndarray:
-        return self.status != STATUS_OK
+        return self.progress()[0]
 
     @property
     def done(self) -> np.ndarray:
-        return self.failed | (self.started & (self.k >= self.n_steps))
+        return self.progress()[1]
 
     @property
     def t(self) -> np.ndarray:
-        return self.k * self.dt
+        return self.progress()[2]
 
     @property
     def iae(self) -> np.ndarray:
@@ -1033,8 +1035,8 @@ class RolloutBatch:
         return self._running_cost(K.acc_iae(self._states.acc))
 
     def progress(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(failed, done, t, iae)`` of every row in one compiled call (new arrays): what
-        :attr:`failed`, :attr:`done`, :attr:`t` and :attr:`iae` give one by one."""
+        """``(failed, done, t, iae)`` of every row in one compiled call (new arrays; the one
+        definition that :attr:`failed`, :attr:`done` and :attr:`t` read)."""
         return K.batch_progress(self._states.acc, self.started, self.k, self.n_steps, self.dt)
 
     @property
@@ -1060,7 +1062,8 @@ class RolloutBatch:
         that are not done (:meth:`advance`) and their :meth:`observation` into ``out[n, :13]``.
         Returns ``(live, flags)``: the rows that ran, and per row 0, 1 when its action was clipped,
         or 2 when a component is not finite; with any 2 nothing was run (``live`` is empty). Rows
-        not in ``rows`` keep their flags and gains of before."""
+        not in ``rows`` keep their flags and gains of before. ``flags`` and :attr:`gains` are the
+        batch's own arrays, written again by the next call: copy what is kept."""
         N = self.n
         if self._box_terms is None or self._obs_spec is None:
             raise ValueError("step_actions needs gain_box= and observe= at construction")

@@ -135,11 +135,9 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         rewards = np.zeros(N)
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)
-        failed = b.failed
-        total = b.cost_so_far
-        done = b.done
+        failed, done, t, iae = b.progress()
+        total = b._running_cost(iae)
         ending = st[done[st]]
-        t = b.t
         finals: dict[int, dict] = {}
         for i, traj in zip(ending.tolist(), b.results(ending) if ending.size else ()):
             env = self.envs[i]
@@ -193,7 +191,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         failed, done, t, iae = b.progress()
         if done.any():
             return self._results(kp, kd, clipped, b._all_rows, [None] * N)
-        total = self._batch._running_cost(iae)
+        total = b._running_cost(iae)
         rewards = -(total - self._cost_so_far)
         self._cost_so_far = total
         self._all_mid = True
