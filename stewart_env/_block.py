@@ -463,6 +463,7 @@ def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, 
     refL, refdL, refpose, const, Aref, dnorm = ref.L, ref.dL, ref.pose, ref.const, ref.A, ref.dnorm
     dt, sample_every, hold_every, n_fine, n_sub, delay, record = plan.dt, plan.sample_every, plan.hold_every, plan.n_fine, plan.n_sub, plan.delay, plan.record
     lo, hi = machines.lo, machines.hi
+    Bj, Pj, gv = machines.B, machines.P, machines.g  # taken once: an attribute read per call costs a reference count
     use_hold = hold_every > 0
     noisy = noises.L.shape[1] > 0
     sensing = use_hold and (delay > 0 or noisy)
@@ -539,7 +540,7 @@ def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, 
                 for c in range(18):
                     wk[(_XS + c) * WB + l] = wk[(_X + c) * WB + l]
         _refs(wk, run, jj, ref, FffN, fr)
-        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        rhs_block(wk, Bj, Pj, gv, real, lag)
         _take(wk, run, _K1, True, lag, st)
         if any_sample:
             for l in range(WB):
@@ -562,7 +563,7 @@ def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, 
                         for i in range(6):
                             wk[(_FH + i) * WB + l] = wk[(_LU + i) * WB + l]
             if sensing:
-                rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+                rhs_block(wk, Bj, Pj, gv, real, lag)
                 for l in range(WB):
                     sample[l] = sample[l] and run[l]
                 _take(wk, sample, _K1, True, lag, st)
@@ -662,11 +663,11 @@ def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, 
                 wk[_HOLD * WB + l] = 1.0 if use_hold else 0.0
         _stage_state(wk, run, 0.5, hstep, _K1, lag)
         _refs(wk, run, jj, ref, FffN, fr)
-        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        rhs_block(wk, Bj, Pj, gv, real, lag)
         _take(wk, run, _K2, False, lag, st)
         _peaks(wk, run, A, False)
         _stage_state(wk, run, 0.5, hstep, _K2, lag)
-        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        rhs_block(wk, Bj, Pj, gv, real, lag)
         _take(wk, run, _K3, False, lag, st)
         _peaks(wk, run, A, True)
         for l in range(WB):
@@ -674,7 +675,7 @@ def advance_block(wk, rows, s0, states, legs, span, gains, FffN, ref, machines, 
                 jj[l] = 0 if const else 2 * k[l] + 2
         _stage_state(wk, run, 1.0, hstep, _K3, lag)
         _refs(wk, run, jj, ref, FffN, fr)
-        rhs_block(wk, machines.B, machines.P, machines.g, real, lag)
+        rhs_block(wk, Bj, Pj, gv, real, lag)
         _take(wk, run, _K4, False, lag, st)
         _peaks(wk, run, A, False)
         for l in range(WB):

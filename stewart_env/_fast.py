@@ -87,8 +87,11 @@ def new_scratch(machine) -> Scratch:
     return Scratch(np.empty((6, 6)), np.empty(6), W)
 
 
-@njit(cache=True, error_model="numpy")
-def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scratch, xdot, out):
+# ``_nrt=False``: compiled without reference counting. The function allocates nothing and its
+# callers hold every array it is given, so the counts taken and dropped per call (an atomic
+# update per array argument, about a sixth of an evaluation) buy nothing.
+@njit(cache=True, error_model="numpy", _nrt=False)
+def closed_loop_rhs(x, refL, refdL, Fff, row, kp, kd, Fhold, use_hold, machine, act, scratch, xdot, out):
     """``xdot = f(x)`` for state ``x = [q, qd]`` (or ``[q, qd, F]`` with an actuator lag) under
     the PD law (eq. 15) plus feed-forward, through the actuator.
 
@@ -97,7 +100,10 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     specialisation without the actuator code); ``scratch`` a :class:`Scratch` from
     ``new_scratch(machine)`` of the same machine; ``out`` a
     :class:`Legs` that receives the leg lengths, rates, applied forces and commands. The commanded
-    force is ``u = Kp (Lr - L) + Kd (dLr - dL) + Fff`` (``Fhold`` if ``use_hold``). A real
+    force is ``u = Kp (Lr - L) + Kd (dLr - dL) + Fff`` (``Fhold`` if ``use_hold``), with the
+    references ``Lr``, ``dLr`` and the feed-forward ``Fff`` read from row ``row`` of the tables
+    ``refL``, ``refdL`` and ``Fff`` (a row index rather than the row itself: a row view would cost
+    a reference count taken and dropped per table and evaluation, a tenth of its time). A real
     actuator saturates it at ``+-act.flim`` (``inf``: no limit); with ``act.tau > 0`` the applied
     force is the lagged state ``x[12:18]``, ``tau dF/dt = clip(u) - F``, otherwise
     ``F = clip(u)``. Returns a status code (``OK`` or ``FAIL_SINGULAR``).
@@ -161,8 +167,8 @@ def closed_loop_rhs(x, Lr, dLr, Fff, kp, kd, Fhold, use_hold, machine, act, scra
     # the controller's inputs in lanes (lanes 6 and 7 repeat leg 0; what they compute is not used)
     for j in range(LANES):
         i = j if j < 6 else 0
-        W[_KP * LANES + j], W[_KD * LANES + j], W[_FF * LANES + j], W[_FH * LANES + j] = kp[i], kd[i], Fff[i], Fhold[i]
-        W[_LR * LANES + j], W[_DLR * LANES + j] = Lr[i], dLr[i]
+        W[_KP * LANES + j], W[_KD * LANES + j], W[_FF * LANES + j], W[_FH * LANES + j] = kp[i], kd[i], Fff[row, i], Fhold[i]
+        W[_LR * LANES + j], W[_DLR * LANES + j] = refL[row, i], refdL[row, i]
         W[_FS * LANES + j] = x[12 + i] if lagged else 0.0
     # every leg at once (a loop over the lanes that LLVM turns into vector instructions)
     for j in range(LANES):

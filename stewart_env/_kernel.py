@@ -314,7 +314,7 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
                 jm = max(k - delay, 0)  # before t = 0 the machine was at rest at its start
                 # the legs now, when they are what is measured (a delayed sample reads the history;
                 # the call with the held command below writes all that this one would)
-                st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, False, machine, act, scratch, k1, legs) if jm == k else OK
+                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, False, machine, act, scratch, k1, legs) if jm == k else OK
                 s_i = k // hold_every
                 for i in range(6):
                     Lm = L[i] if jm == k else Lh[jm, i]
@@ -323,13 +323,13 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
                         Lm += noiseL[s_i, i]
                         dLm += noisedL[s_i, i]
                     Fhold[i] = kp[i] * (refL[j0, i] - Lm) + kd[i] * (refdL[j0, i] - dLm) + Fff[j0, i]
-                st |= closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, True, machine, act, scratch, k1, legs)
+                st |= closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, True, machine, act, scratch, k1, legs)
             else:
-                st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, False, machine, act, scratch, k1, legs)
+                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, False, machine, act, scratch, k1, legs)
                 for i in range(6):
                     Fhold[i] = U[i]
         else:
-            st = closed_loop_rhs(x, refL[j0], refdL[j0], Fff[j0], kp, kd, Fhold, use_hold, machine, act, scratch, k1, legs)
+            st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, use_hold, machine, act, scratch, k1, legs)
         if st != OK:
             status = STATUS_SINGULAR
             break
@@ -406,13 +406,13 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
         j2 = _ref_index(const, 2 * k + 2)
         for c in range(nx):
             xs[c] = x[c] + 0.5 * hstep * k1[c]
-        st = closed_loop_rhs(xs, refL[j1], refdL[j1], Fff[j1], kp, kd, Fhold, use_hold, machine, act, scratch, k2, stage)
+        st = closed_loop_rhs(xs, refL, refdL, Fff, j1, kp, kd, Fhold, use_hold, machine, act, scratch, k2, stage)
         for i in range(6):
             if abs(Fx[i]) > peak_all:
                 peak_all = abs(Fx[i])
         for c in range(nx):
             xs[c] = x[c] + 0.5 * hstep * k2[c]
-        st |= closed_loop_rhs(xs, refL[j1], refdL[j1], Fff[j1], kp, kd, Fhold, use_hold, machine, act, scratch, k3, stage)
+        st |= closed_loop_rhs(xs, refL, refdL, Fff, j1, kp, kd, Fhold, use_hold, machine, act, scratch, k3, stage)
         for i in range(6):
             if abs(Fx[i]) > peak:
                 peak = abs(Fx[i])
@@ -420,7 +420,7 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
                 peak_all = abs(Fx[i])
         for c in range(nx):
             xs[c] = x[c] + hstep * k3[c]
-        st |= closed_loop_rhs(xs, refL[j2], refdL[j2], Fff[j2], kp, kd, Fhold, use_hold, machine, act, scratch, k4, stage)
+        st |= closed_loop_rhs(xs, refL, refdL, Fff, j2, kp, kd, Fhold, use_hold, machine, act, scratch, k4, stage)
         for i in range(6):
             if abs(Fx[i]) > peak_all:
                 peak_all = abs(Fx[i])

@@ -20,7 +20,7 @@ def test_fast_kernel_equals_model_forward_dynamics(table1, rng):
     for q in random_poses(table1, rng, 30):
         qd = rng.normal(0, 0.5, 6)
         Lr, dLr, Fff = table1.home_leg_lengths + rng.normal(0, 0.02, 6), rng.normal(0, 0.1, 6), rng.normal(0, 300, 6)
-        st = closed_loop_rhs(np.concatenate([q, qd]), Lr, dLr, Fff, kp, kd, F, False, machine, ActuatorParams(np.inf, 0.0), new_scratch(machine), xd, out)
+        st = closed_loop_rhs(np.concatenate([q, qd]), Lr[None], dLr[None], Fff[None], 0, kp, kd, F, False, machine, ActuatorParams(np.inf, 0.0), new_scratch(machine), xd, out)
         assert st == 0
         F_ref = kp * (Lr - table1.inverse_kinematics(q)) + kd * (dLr - table1.leg_velocities(q, qd)) + Fff
         np.testing.assert_allclose(F, F_ref, rtol=1e-12)
