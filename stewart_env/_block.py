@@ -56,7 +56,7 @@ from ._kernel import (
     State,
     _advance_many,
     _finalize,
-    _observe,
+    _observe_many,
     finish_interval,
     new_accumulator,
     prepare_interval,
@@ -823,18 +823,16 @@ def step_batch(bk, rows, actions, steps, obs):
     into ``obs[n, :13]``. Returns ``(live, status)``: status 0; 1 when a row of ``rows`` holds no
     rollout; 2 when an action is not finite. With status 1 or 2 nothing was run."""
     bad = False
+    c0, span, kp, kd, flags = bk.c0, bk.span, bk.kp, bk.kd, bk.flags  # taken once (an attribute read costs a reference count)
     for j in range(rows.shape[0]):
         n = rows[j]
-        f = _map_action(actions[n], bk.c0, bk.span, bk.kp[n], bk.kd[n])
-        bk.flags[n] = f
+        f = _map_action(actions[n], c0, span, kp[n], kd[n])
+        flags[n] = f
         bad |= f == 2
     if bad:
         return rows[:0], 2
     live, ok = advance_batch(bk, rows, steps, bk.kp, bk.kd)
     if not ok:
         return live, 1
-    L, dL = bk.legs.L, bk.legs.dL
-    for j in range(live.shape[0]):
-        n = live[j]
-        _observe(L[n], dL[n], bk.k[n], bk.ref, bk.plan.dt, bk.spec, obs[n])
+    _observe_many(live, bk.legs.L, bk.legs.dL, bk.k, bk.ref, bk.plan.dt, bk.spec, obs)
     return live, 0

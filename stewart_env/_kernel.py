@@ -480,21 +480,31 @@ def _steps_reached(acc, k_stop, dt):
 
 
 @njit(cache=True)
-def observe_legs(Lr, dLr, L, dL, tfrac, spec, obs):
-    """The gain-schedule observation's first 13 entries: leg errors ``(Lr - L) / scale`` and rate
-    errors ``(dLr - dL) rate_time / scale``, clipped to ``+-clip`` (:class:`ObsSpec`), and the
-    elapsed fraction ``tfrac`` of the horizon. The one definition of that observation."""
+def observe_rows(refL, refdL, j, L, dL, n, tfrac, spec, obs, m):
+    """The gain-schedule observation's first 13 entries, into ``obs[m, :13]``: leg errors
+    ``(Lr - L) / scale`` and rate errors ``(dLr - dL) rate_time / scale``, clipped to ``+-clip``
+    (:class:`ObsSpec`), of the reference row ``j`` of ``refL``, ``refdL`` and the legs' row ``n``
+    of ``L``, ``dL``; and the elapsed fraction ``tfrac`` of the horizon. The one definition of that
+    observation (rows and indices, not row views: a batch observes every row without a reference
+    count per view)."""
     for i in range(6):
-        obs[i] = min(max((Lr[i] - L[i]) / spec.scale, -spec.clip), spec.clip)
-        obs[6 + i] = min(max((dLr[i] - dL[i]) * spec.rate_time / spec.scale, -spec.clip), spec.clip)
-    obs[12] = tfrac
+        obs[m, i] = min(max((refL[j, i] - L[n, i]) / spec.scale, -spec.clip), spec.clip)
+        obs[m, 6 + i] = min(max((refdL[j, i] - dL[n, i]) * spec.rate_time / spec.scale, -spec.clip), spec.clip)
+    obs[m, 12] = tfrac
+
+
+@njit(cache=True)
+def observe_legs(Lr, dLr, L, dL, tfrac, spec, obs):
+    """:func:`observe_rows` of one reference ``Lr``, ``dLr`` and legs ``L``, ``dL`` (each (6,))
+    into ``obs[:13]``."""
+    observe_rows(Lr[None], dLr[None], 0, L[None], dL[None], 0, tfrac, spec, obs[None], 0)
 
 
 @njit(cache=True)
 def _observe(L, dL, k, ref, dt, spec, obs):
     """:func:`observe_legs` at coarse step ``k`` of a rollout."""
     j = _ref_index(ref.const, 2 * k)
-    observe_legs(ref.L[j], ref.dL[j], L, dL, min(1.0, k * dt / spec.t_end), spec, obs)
+    observe_rows(ref.L, ref.dL, j, L[None], dL[None], 0, min(1.0, k * dt / spec.t_end), spec, obs[None], 0)
 
 
 @njit(cache=True)
@@ -689,9 +699,10 @@ def finish_interval(live, acc, k, K1, cont, started, kp_last, kp, dt):
 @njit(cache=True)
 def _observe_many(rows, L, dL, K, ref, dt, spec, obs):
     """:func:`_observe` for rows ``rows`` of a batch (``L``, ``dL`` (N, 6), steps ``K`` (N,)) into ``obs[n, :13]``."""
-    for j in range(rows.shape[0]):
-        n = rows[j]
-        _observe(L[n], dL[n], K[n], ref, dt, spec, obs[n])
+    refL, refdL, const = ref.L, ref.dL, ref.const  # taken once (an attribute read costs a reference count)
+    for m in range(rows.shape[0]):
+        n = rows[m]
+        observe_rows(refL, refdL, _ref_index(const, 2 * K[n]), L, dL, n, min(1.0, K[n] * dt / spec.t_end), spec, obs, n)
 
 
 # ---------------------------------------------------------------------------- metrics, named
