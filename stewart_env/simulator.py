@@ -883,6 +883,7 @@ class RolloutBatch:
         self._flim = np.full(N, np.inf)
         self._tau = np.zeros(N)
         self._Fff = np.zeros((N,) + template._Fff.shape)
+        self._Fff_of: list = [None] * N  # the table each row's feed-forward was copied from (kept: its id stays its own)
         S = template._noise.L.shape[0]
         self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
         self._rollouts: list[Rollout | None] = [None] * N
@@ -951,7 +952,9 @@ class RolloutBatch:
         self._machines.legp[i], self._machines.mp[i], self._machines.Ip[i] = m.legp, m.mp, m.Ip
         act = rollout._act
         self._flim[i], self._tau[i] = (np.inf, 0.0) if act is None else (act.flim, act.tau)
-        self._Fff[i] = rollout._Fff
+        if self._Fff_of[i] is not rollout._Fff:  # (a set-up's feed-forward table is only read: the same object, the same rows)
+            self._Fff[i] = rollout._Fff
+            self._Fff_of[i] = rollout._Fff
         if self._noises.L.shape[1]:
             self._noises.L[i], self._noises.dL[i] = rollout._noise.L, rollout._noise.dL
         if ref is not self._ref and id(ref) not in self._refs_seen:

@@ -85,11 +85,16 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self._rollout: Rollout | None = None
         self._setup_cache: dict = {}  # the rollouts' references and feed-forward per episode task
         self._pristine: tuple | None = None  # (model, mission, set-up key, a rollout as built) of the last new set-up
-        self._start_obs: tuple | None = None  # (model, mission, the start's leg reference and lengths)
+        self._start_obs: tuple | None = None  # (model, mission, observation scales, the start's 13 observed values)
+        self._specs_task = None  # the task _running_cost and _obs_spec were made for
         self._task_specs()
 
     def _task_specs(self) -> None:
-        """The episode task's running cost and observation scales, as the rollouts take them."""
+        """The episode task's running cost and observation scales, as the rollouts take them (made
+        again only when the task is another object: a task is frozen)."""
+        if self._specs_task is self.task:
+            return
+        self._specs_task = self.task
         self._running_cost = RunningCost.of(tracking=not self.task.is_step, scale=self.task.scale, w=self.task.time_weights)
         self._obs_spec = ObsSpec(float(self.task.scale), float(self._rate_time), OBS_CLIP, float(self.task.t_end))
 
@@ -105,10 +110,12 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         obs[13:] = self.episode.features
         self._obs_buf = obs
         s = self._start_obs
-        if s is None or s[0] is not self.model or s[1] is not self.mission:  # (the same for every episode of one set-up)
+        if s is None or s[0] is not self.model or s[1] is not self.mission or s[2] != self._obs_spec:  # (the same for every episode of one set-up)
             Lr, dLr = self.mission.reference(self.model, np.zeros(1))[:2]
-            s = self._start_obs = (self.model, self.mission, Lr[0], dLr[0], self.model.inverse_kinematics(q0))
-        observe_legs(s[2], s[3], s[4], np.zeros(6), 0.0, self._obs_spec, obs)
+            first = np.empty(13, np.float32)
+            observe_legs(Lr[0], dLr[0], self.model.inverse_kinematics(q0), np.zeros(6), 0.0, self._obs_spec, first)
+            s = self._start_obs = (self.model, self.mission, self._obs_spec, first)
+        obs[:13] = s[3]
         if self.render_mode == "human":
             self.render()
         return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}

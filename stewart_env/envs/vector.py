@@ -56,6 +56,7 @@ def _merge(venv: VectorEnv, items: list) -> dict:
             columns.setdefault(key, []).append((i, value))
     out: dict = {}
     for key, col in columns.items():
+        idx = [i for i, _ in col]
         nested = [isinstance(v, dict) for _, v in col]
         if any(nested) and not all(nested):  # a key that is a dict in some slots only: gymnasium's own way
             infos: dict = {}
@@ -70,16 +71,23 @@ def _merge(venv: VectorEnv, items: list) -> dict:
             array = _merge(venv, col)
         else:
             v0 = col[0][1]
-            if type(v0) in (int, float, bool) or issubclass(type(v0), np.number):
-                array = np.zeros(N, dtype=type(v0))
+            t0 = type(v0)
+            if t0 in (int, float, bool) or issubclass(t0, np.number):
+                array = np.zeros(N, dtype=t0)
             elif isinstance(v0, np.ndarray):
                 array = np.zeros((N, *v0.shape), dtype=v0.dtype)
             else:
                 array = np.full(N, None, dtype=object)
-            for i, v in col:
-                array[i] = v
+            vals = [v for _, v in col]
+            if array.dtype != object and len(set(idx)) == len(idx) and all(type(v) is t0 for v in vals) and (
+                t0 is not np.ndarray or all(v.shape == v0.shape and v.dtype == v0.dtype for v in vals)
+            ):  # one type (and shape): the values at once, exactly what slot-by-slot assignment writes
+                array[idx] = np.array(vals, dtype=array.dtype)
+            else:
+                for i, v in col:
+                    array[i] = v
         mask = np.zeros(N, dtype=np.bool_)
-        mask[[i for i, _ in col]] = True
+        mask[idx] = True
         out[key], out[f"_{key}"] = array, mask
     return out
 
