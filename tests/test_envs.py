@@ -448,3 +448,21 @@ def test_sb3_trains_on_the_native_schedule_vector_env():
         ended += [info for d, info in zip(done, infos) if d]
     assert len(ended) == 4 and all("terminal_observation" in i and np.isfinite(i["cost"]) for i in ended)
     assert not any(i["TimeLimit.truncated"] is False for i in ended)  # the horizon, not a failure
+
+
+@pytest.mark.parametrize("kw", [dict(horizon=0.3), dict(payload_range=(0.0, 100.0), horizon=0.3), dict(distribution="train", horizon=0.3)])
+def test_schedule_env_reset_observation_equals_a_fresh_envs(kw):
+    """An env keeps its start observation and task scales from the last episode of the same
+    set-up: over episodes whose payload or task is drawn anew, each reset's observation and first
+    step equal those of a new env reset with the same seed."""
+    reused = StewartGainScheduleEnv(**kw)
+    act = gains_to_action(*PAPER_GAINS)
+    for seed in (3, 3, 4, 5, 6, 6, 7):
+        fresh = StewartGainScheduleEnv(**kw)
+        o1, i1 = reused.reset(seed=seed)
+        o2, i2 = fresh.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2)
+        assert i1 == i2
+        s1, s2 = reused.step(act), fresh.step(act)
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s1[1] == s2[1]

@@ -173,6 +173,33 @@ def test_rollout_batch_rows_equal_separate_rollouts(table1, rng):
         assert together[i].metrics == pytest.approx(b.metrics, nan_ok=True, rel=0, abs=0)
 
 
+def test_a_reloaded_batch_row_takes_the_new_rollouts_feed_forward(table1):
+    """A row keeps the feed-forward table it copied while the next rollout brings the same one
+    (a set-up's table is one object); a rollout with another table (here another payload, with
+    gravity compensation) is copied in: each episode of the row equals a rollout run alone."""
+    mis = missions.leg_step(table1, 0.1)
+    kp, kd = PAPER_GAINS
+    cache: dict = {}
+    heavy = table1.replace(payload=80.0)
+
+    def make(model):
+        return Rollout(model, mis, t_end=0.1, gravity_compensation=True, setup_cache=cache, running_cost=RunningCost(1.0), observe=_spec(table1))
+
+    first = make(table1)
+    assert np.abs(first._Fff).max() > 0.0 and make(table1)._Fff is first._Fff  # the cached table, shared
+    assert not np.array_equal(make(heavy)._Fff, first._Fff)
+    batch = RolloutBatch(1, first, running_cost=RunningCost(1.0), observe=_spec(table1))
+    for model in (table1, heavy, heavy, table1):
+        batch.clear(0)
+        batch.load(0, make(model))
+        alone = make(model)
+        while not batch.done.all():
+            batch.advance(10, kp[None], kd[None])
+            alone.advance(10, kp, kd)
+        assert batch.rollout(0).result().metrics == pytest.approx(alone.result().metrics, nan_ok=True, rel=0, abs=0)
+        np.testing.assert_array_equal(batch.legs.F[0], alone.legs.F)
+
+
 def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng):
     """The batch's gain-schedule step (actions mapped, advanced and observed in one call) gives
     every row exactly its own :meth:`Rollout.step_action`: gains, clip flags, state,
