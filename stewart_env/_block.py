@@ -831,7 +831,7 @@ def step_batch(bk, rows, actions, steps, obs):
         bad |= f == 2
     if bad:
         return rows[:0], 2
-    live, ok = advance_batch(bk, rows, steps, bk.kp, bk.kd)
+    live, ok = advance_batch(bk, rows, steps, kp, kd)
     if not ok:
         return live, 1
     _observe_many(live, bk.legs.L, bk.legs.dL, bk.k, bk.ref, bk.plan.dt, bk.spec, obs)

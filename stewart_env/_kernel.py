@@ -500,11 +500,16 @@ def observe_legs(Lr, dLr, L, dL, tfrac, spec, obs):
     observe_rows(Lr[None], dLr[None], 0, L[None], dL[None], 0, tfrac, spec, obs[None], 0)
 
 
+@njit(cache=True, inline="always")
+def _elapsed(k, dt, spec):
+    """The observation's elapsed fraction of the horizon at coarse step ``k``."""
+    return min(1.0, k * dt / spec.t_end)
+
+
 @njit(cache=True)
 def _observe(L, dL, k, ref, dt, spec, obs):
     """:func:`observe_legs` at coarse step ``k`` of a rollout."""
-    j = _ref_index(ref.const, 2 * k)
-    observe_rows(ref.L, ref.dL, j, L[None], dL[None], 0, min(1.0, k * dt / spec.t_end), spec, obs[None], 0)
+    observe_rows(ref.L, ref.dL, _ref_index(ref.const, 2 * k), L[None], dL[None], 0, _elapsed(k, dt, spec), spec, obs[None], 0)
 
 
 @njit(cache=True)
@@ -702,7 +707,7 @@ def _observe_many(rows, L, dL, K, ref, dt, spec, obs):
     refL, refdL, const = ref.L, ref.dL, ref.const  # taken once (an attribute read costs a reference count)
     for m in range(rows.shape[0]):
         n = rows[m]
-        observe_rows(refL, refdL, _ref_index(const, 2 * K[n]), L, dL, n, min(1.0, K[n] * dt / spec.t_end), spec, obs, n)
+        observe_rows(refL, refdL, _ref_index(const, 2 * K[n]), L, dL, n, _elapsed(K[n], dt, spec), spec, obs, n)
 
 
 # ---------------------------------------------------------------------------- metrics, named
