@@ -18,7 +18,7 @@ through :func:`acc_status`, :func:`acc_time`, :func:`acc_iae`, :func:`metrics_di
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit, prange, types
@@ -182,8 +182,12 @@ def acc_iae(acc: np.ndarray):
     return acc[..., _A_IAE] if acc.ndim > 1 else float(acc[_A_IAE])
 
 
-def set_status(acc: np.ndarray, status: int) -> None:
-    acc[..., _A_STATUS] = status
+def set_status(acc: np.ndarray, status: int, rows: Any = None) -> None:
+    """Set the status of running metrics ``acc`` (one vector, or (N, N_ACC) rows: all, or ``rows``)."""
+    if rows is None:
+        acc[..., _A_STATUS] = status
+    else:
+        acc[rows, _A_STATUS] = status
 
 
 def mark_no_hold(metrics: np.ndarray, rows) -> None:
@@ -716,6 +720,7 @@ _FAIL = {STATUS_SINGULAR: "singular", STATUS_STROKE: "stroke", STATUS_DIVERGED: 
 
 def metrics_dict(m: np.ndarray, A: float, t_end: float) -> dict[str, float]:
     """A finished rollout's metrics vector by name (``Trajectory.metrics``)."""
+    m = m.tolist()  # Python floats, the same values (each read below is then a list index)
     ok = m[_M_STATUS] == STATUS_OK
     settled = ok and m[_M_TS] <= SETTLED_BEFORE * t_end
     has_c = ok and m[_M_TS_C] >= 0

@@ -969,12 +969,20 @@ class RolloutBatch:
         self._rollouts[i] = rollout
         self._loaded[i] = True
 
-    def clear(self, i: int) -> None:
-        """Row ``i`` holds no rollout (until the next :meth:`load`)."""
-        self._rollouts[i] = None
-        self._loaded[i] = False
-        self.started[i] = False
-        K.set_status(self._states.acc[i], STATUS_OK)
+    def clear(self, i: int | np.ndarray) -> None:
+        """Row ``i`` (or the rows ``i``, an array of indices) holds no rollout (until the next :meth:`load`)."""
+        if isinstance(i, (int, np.integer)):
+            self._rollouts[i] = None
+            self._loaded[i] = False
+            self.started[i] = False
+            K.set_status(self._states.acc[i], STATUS_OK)
+            return
+        rows = self._rows(i)
+        for n in rows.tolist():
+            self._rollouts[n] = None
+        self._loaded[rows] = False
+        self.started[rows] = False
+        K.set_status(self._states.acc, STATUS_OK, rows)
 
     def rollout(self, i: int) -> Rollout | None:
         """Row ``i``'s :class:`Rollout`, told where the batch has taken it."""
@@ -992,11 +1000,12 @@ class RolloutBatch:
         rows = self._rows(rows)
         out: list = [None] * rows.size
         fast: list[int] = []
+        status = K.acc_status(self._states.acc)  # (every row's, read once)
         for j, i in enumerate(rows.tolist()):
             r = self.rollout(i)
             if r is None:
                 raise ValueError(f"row {i} holds no rollout")
-            if r.status == STATUS_NO_HOLD or (r._s["equilibrium_band"] and r._last_kp is not None):
+            if status[i] == STATUS_NO_HOLD or (r._s["equilibrium_band"] and r._last_kp is not None):
                 out[j] = r.result()
             else:
                 fast.append(j)

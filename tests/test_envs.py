@@ -426,6 +426,14 @@ def test_merge_infos_builds_what_gymnasium_builds():
         {"kp": np.full(6, 3.0), "t": 0.25, "action_clipped": True, "failure": None, "note": "late"},
     ]
     same(merge_infos(venv, infos), gym_merge(infos))
+    # every slot's info with the same keys (the infos of a step where all episodes end, zipped at
+    # once): in the same order, in another order, with an int among floats and nested dicts
+    uniform = [{"t": 0.5 * i, "cost": float(i), "failure": None if i else "stroke", "sources": {"a": i, "b": "x"}} for i in range(4)]
+    uniform[2]["cost"] = 2
+    reordered = [dict(reversed(list(u.items()))) if i == 1 else u for i, u in enumerate(uniform)]
+    floats = [{"t": 0.5 * i, "cost": float(i)} if i != 1 else {"cost": 1.0, "t": 0.5} for i in range(4)]
+    for case in (uniform, reordered, floats, [({"final_obs": np.zeros(2), "final_info": u}, {"payload": 0.0}) for u in uniform]):
+        same(merge_infos(venv, case), gym_merge(case))
     mixed = [{"a": {"b": 1}}, {"a": 2.0}, {}, {}]  # gymnasium's own way for a key that is a dict in one slot only
     assert repr(merge_infos(venv, mixed)) == repr(gym_merge(mixed))
     vec.close()
@@ -450,14 +458,18 @@ def test_sb3_trains_on_the_native_schedule_vector_env():
     assert not any(i["TimeLimit.truncated"] is False for i in ended)  # the horizon, not a failure
 
 
-@pytest.mark.parametrize("kw", [dict(horizon=0.3), dict(payload_range=(0.0, 100.0), horizon=0.3), dict(distribution="train", horizon=0.3)])
+@pytest.mark.parametrize(
+    "kw", [dict(horizon=0.3), dict(payload_range=(0.0, 100.0), horizon=0.3), dict(distribution="train", horizon=0.3), dict(mission="circle", horizon=0.3)]
+)
 def test_schedule_env_reset_observation_equals_a_fresh_envs(kw):
-    """An env keeps its start observation and task scales from the last episode of the same
-    set-up: over episodes whose payload or task is drawn anew, each reset's observation and first
-    step equal those of a new env reset with the same seed."""
+    """An env keeps its start observation, task scales and start rollout from the last episode
+    of the same set-up: over episodes whose payload or task is drawn anew, or whose first gains
+    differ (a circle's hold start rests on them), each reset's observation and first step equal
+    those of a new env reset with the same seed."""
     reused = StewartGainScheduleEnv(**kw)
-    act = gains_to_action(*PAPER_GAINS)
-    for seed in (3, 3, 4, 5, 6, 6, 7):
+    acts = [gains_to_action(*PAPER_GAINS), gains_to_action(PAPER_GAINS[0] * 0.5, PAPER_GAINS[1])]
+    for j, seed in enumerate((3, 3, 3, 4, 5, 6, 6, 7)):
+        act = acts[j % 2]
         fresh = StewartGainScheduleEnv(**kw)
         o1, i1 = reused.reset(seed=seed)
         o2, i2 = fresh.reset(seed=seed)

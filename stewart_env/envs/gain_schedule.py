@@ -84,7 +84,7 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._rollout: Rollout | None = None
         self._setup_cache: dict = {}  # the rollouts' references and feed-forward per episode task
-        self._pristine: tuple | None = None  # (model, mission, set-up key, a rollout as built) of the last new set-up
+        self._pristine: tuple | None = None  # (model, mission, set-up key, a rollout as built, what the key was made of) of the last new set-up
         self._start_obs: tuple | None = None  # (model, mission, observation scales, the start's 13 observed values)
         self._specs_task = None  # the task _running_cost and _obs_spec were made for
         self._task_specs()
@@ -121,6 +121,12 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
     def _start_rollout(self, kp: np.ndarray) -> Rollout:
+        p = self._pristine
+        if p is not None and len(p) > 4 and p[0] is self.model and p[1] is self.mission:  # the objects its set-up key was made of,
+            task, episode, seed, rc, spec = p[4]  # unchanged (each is frozen): the key is too
+            if task is self.task and episode is self.episode and seed == self._noise_seed and rc is self._running_cost and spec is self._obs_spec:
+                if p[2][-1] is None or p[2][-1] == np.asarray(kp, float).tobytes():
+                    return p[3]._fresh_copy()
         kw = self._sim_kwargs()
         hold = kw.get("start") == "hold"
         if hold:
@@ -142,7 +148,8 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         )  # fmt: skip
         if key is None:
             return r
-        self._pristine = (self.model, self.mission, key, r)  # kept as built: the next episode of this set-up copies it
+        made_of = (self.task, self.episode, self._noise_seed, self._running_cost, self._obs_spec)
+        self._pristine = (self.model, self.mission, key, r, made_of)  # kept as built: the next episode of this set-up copies it
         return r._fresh_copy()
 
     def step(self, action: Any):

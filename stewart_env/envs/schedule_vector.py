@@ -64,10 +64,13 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self._all_mid = False  # every slot loaded and mid-episode: the next step may take _step_all
 
     # ------------------------------------------------------------------ per-episode work, per slot
-    def _reset_slot(self, i: int, seed: int | None, options: dict | None):
+    def _reset_slot(self, i: int, seed: int | None, options: dict | None, clear: bool = True):
+        """Reset slot i's env; its batch row is cleared here, or by the caller (``clear=False``:
+        the rows of a step's episode ends at once)."""
         obs, info = self.envs[i].reset(seed=seed, options=options)
         self._needs_reset[i] = False
-        self._batch.clear(i)
+        if clear:
+            self._batch.clear(i)
         self._loaded[i] = False
         self._cost_so_far[i] = 0.0
         self._features[i] = self.envs[i].episode.features
@@ -161,14 +164,19 @@ class StewartGainScheduleVectorEnv(VectorEnv):
             self._autoreset = terminated | truncated
             self._all_mid = bool(self._loaded.all() and not self._autoreset.any() and not self._needs_reset.any())
             return self._obs.copy(), rewards, terminated, truncated, infos
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         for i in stepping.tolist():
             info = finals.get(i) or {"kp": kp[i].copy(), "kd": kd[i].copy(), "t": float(t[i]), "action_clipped": bool(clipped[i]), "failure": None}
-            if self.autoreset_mode == AutoresetMode.SAME_STEP and (terminated[i] or truncated[i]):
+            if same_step and (terminated[i] or truncated[i]):
                 final = {"final_obs": self._obs[i].copy(), "final_info": info}
-                self._obs[i], reset_info = self._reset_slot(i, None, None)
+                self._obs[i], reset_info = self._reset_slot(i, None, None, clear=False)
                 env_infos[i] = (final, reset_info)
             else:
                 env_infos[i] = info
+        if same_step:
+            ended = st[terminated[st] | truncated[st]]
+            if ended.size:
+                self._batch.clear(ended)
         infos = merge_infos(self, env_infos)
         self._autoreset = terminated | truncated
         self._all_mid = False

@@ -50,14 +50,24 @@ def merge_infos(venv: VectorEnv, env_infos: list) -> dict:
 
 def _merge(venv: VectorEnv, items: list) -> dict:
     N = venv.num_envs
-    columns: dict = {}
-    for i, info in items:
-        for key, value in info.items():
-            columns.setdefault(key, []).append((i, value))
+    # the columns, key -> (slots, values), in the order gymnasium meets the keys
+    if items and _same_keys(items):  # every info has the same keys in the same order (episode ends): zipped at once
+        idx = [i for i, _ in items]
+        unique = len(set(idx)) == len(idx)
+        columns = {key: (idx, vals, unique) for key, vals in zip(items[0][1], zip(*(info.values() for _, info in items)))}
+    else:
+        cols: dict = {}
+        for i, info in items:
+            for key, value in info.items():
+                c = cols.get(key)
+                if c is None:
+                    cols[key] = c = ([], [])
+                c[0].append(i)
+                c[1].append(value)
+        columns = {key: (idx, vals, len(set(idx)) == len(idx)) for key, (idx, vals) in cols.items()}
     out: dict = {}
-    for key, col in columns.items():
-        idx = [i for i, _ in col]
-        nested = [isinstance(v, dict) for _, v in col]
+    for key, (idx, vals, unique) in columns.items():
+        nested = [isinstance(v, dict) for v in vals]
         if any(nested) and not all(nested):  # a key that is a dict in some slots only: gymnasium's own way
             infos: dict = {}
             for i, info in items:
@@ -65,12 +75,12 @@ def _merge(venv: VectorEnv, items: list) -> dict:
             return infos
         if key == "final_obs":
             array = np.full(N, None, dtype=object)
-            for i, v in col:
+            for i, v in zip(idx, vals):
                 array[i] = v
         elif nested[0]:
-            array = _merge(venv, col)
+            array = _merge(venv, list(zip(idx, vals)))
         else:
-            v0 = col[0][1]
+            v0 = vals[0]
             t0 = type(v0)
             if t0 in (int, float, bool) or issubclass(t0, np.number):
                 array = np.zeros(N, dtype=t0)
@@ -78,18 +88,23 @@ def _merge(venv: VectorEnv, items: list) -> dict:
                 array = np.zeros((N, *v0.shape), dtype=v0.dtype)
             else:
                 array = np.full(N, None, dtype=object)
-            vals = [v for _, v in col]
-            if array.dtype != object and len(set(idx)) == len(idx) and all(type(v) is t0 for v in vals) and (
+            if array.dtype != object and unique and all(type(v) is t0 for v in vals) and (
                 t0 is not np.ndarray or all(v.shape == v0.shape and v.dtype == v0.dtype for v in vals)
             ):  # one type (and shape): the values at once, exactly what slot-by-slot assignment writes
                 array[idx] = np.array(vals, dtype=array.dtype)
             else:
-                for i, v in col:
+                for i, v in zip(idx, vals):
                     array[i] = v
         mask = np.zeros(N, dtype=np.bool_)
         mask[idx] = True
         out[key], out[f"_{key}"] = array, mask
     return out
+
+
+def _same_keys(items: list) -> bool:
+    """Whether every info of ``items`` has the keys of the first, in the same order."""
+    k0 = tuple(items[0][1])
+    return all(type(info) is dict and tuple(info) == k0 for _, info in items)
 
 
 class StewartPDVectorEnv(VectorEnv):
