@@ -767,23 +767,45 @@ def rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres,
 
 
 @njit(cache=True)
-def _interval_block(j0, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises):
-    """Rollouts ``active[j0 : j0 + WB]`` of :func:`advance_blocks`, one interval."""
+def _interval_block(j0, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap):
+    """Rollouts ``active[j0 : j0 + WB]`` of :func:`advance_blocks`, one interval; with actions in
+    ``amap``, each rollout's action first mapped into its gains."""
     rows = active[j0 : min(j0 + WB, active.shape[0])]
+    _map_rows(rows, amap, gains)
     advance_block(work_array(), rows, 0, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, _no_recordings())
 
 
 @njit(cache=True, parallel=True)
-def advance_blocks(active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises):
+def advance_blocks(active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap):
     """:func:`stewart_env._kernel._advance_many` block by block: the rollouts ``active`` of a
     batch (one interval each, ``span = (K0, K1, CONT)``, gains ``(KP, KD)``, not recording),
-    ``WB`` at a time, the blocks in parallel threads."""
+    ``WB`` at a time, the blocks in parallel threads. ``amap = (actions, c0, box_span, flags)``:
+    with actions (N, 12; none: 0 rows), each block maps its rollouts' actions into their gains
+    and flags first (:func:`_map_rows`), in its own thread."""
     n_blocks = (active.shape[0] + WB - 1) // WB
     for b in prange(n_blocks):
-        _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises)
+        _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap)
+
+
+@njit(cache=True)
+def _map_rows(rows, amap, gains):
+    """Each row ``n`` of ``rows``: its action ``actions[n]`` into ``KP[n]``, ``KD[n]`` and its flag
+    into ``flags[n]`` (:func:`stewart_env.gains._map_action`), where ``amap`` holds actions."""
+    actions, c0, box_span, flags = amap
+    if actions.shape[0] == 0:
+        return
+    KP, KD = gains
+    for j in range(rows.shape[0]):
+        n = rows[j]
+        flags[n] = _map_action(actions[n], c0, box_span, KP[n], KD[n])
 
 
 # ---------------------------------------------------------------------------- a RolloutBatch's interval, one call
+@njit(cache=True)
+def _no_actions() -> np.ndarray:
+    return np.empty((0, 12))
+
+
 @njit(cache=True)
 def advance_batch(bk, rows, steps, KP, KD):
     """One interval of ``steps`` steps (fewer at the horizon) for the rows ``rows`` of a
@@ -793,10 +815,33 @@ def advance_batch(bk, rows, steps, KP, KD):
     (:func:`~stewart_env._kernel._advance_many`, ideal actuators in their own specialisation), and
     :func:`~stewart_env._kernel.finish_interval`. Returns ``(live, ok)``: the rows that ran, and
     False (nothing run) when a row of ``rows`` holds no rollout."""
+    return _advance_rows(bk, rows, steps, KP, KD, (_no_actions(), bk.c0, bk.span, bk.flags))
+
+
+@njit(cache=True)
+def _advance_rows(bk, rows, steps, KP, KD, amap):
+    """:func:`advance_batch`, and with actions in ``amap`` (:func:`advance_blocks`) every row of
+    ``rows`` has its action mapped into ``KP``, ``KD`` and its flag first: the rows that run, in
+    their blocks' threads; the others (done, or nothing run: a row holds no rollout) here."""
     st = bk.states
     live, ok = prepare_interval(rows, bk.loaded, st.acc, bk.started, bk.k, bk.plan.n_steps, steps, bk.K1)
-    if not ok or live.shape[0] == 0:
-        return live, ok
+    mapping = amap[0].shape[0] > 0
+    if not ok or live.shape[0] < WB:
+        if mapping:
+            _map_rows(rows, amap, (KP, KD))
+        if not ok or live.shape[0] == 0:
+            return live, ok
+    elif mapping and live.shape[0] < rows.shape[0]:
+        running = np.zeros(bk.k.shape[0], np.bool_)
+        for j in range(live.shape[0]):
+            running[live[j]] = True
+        idle = np.empty(rows.shape[0] - live.shape[0], np.int64)
+        m = 0
+        for j in range(rows.shape[0]):
+            if not running[rows[j]]:
+                idle[m] = rows[j]
+                m += 1
+        _map_rows(idle, amap, (KP, KD))
     if live.shape[0] < WB:
         flim, tau = bk.acts.flim, bk.acts.tau
         ideal = True
@@ -810,7 +855,7 @@ def advance_batch(bk, rows, steps, KP, KD):
             _advance_many(live, st, bk.legs, bk.k, bk.K1, bk.cont, KP, KD, bk.Fff, bk.ref, bk.machines, bk.plan, bk.acts, bk.noises)
     else:
         bk.runs[0] += 1
-        advance_blocks(live, st, bk.legs, (bk.k, bk.K1, bk.cont), (KP, KD), bk.Fff, bk.ref, bk.machines, bk.plan, bk.acts, bk.noises)
+        advance_blocks(live, st, bk.legs, (bk.k, bk.K1, bk.cont), (KP, KD), bk.Fff, bk.ref, bk.machines, bk.plan, bk.acts, bk.noises, amap)
     finish_interval(live, st.acc, bk.k, bk.K1, bk.cont, bk.started, bk.kp_last, KP, bk.plan.dt)
     return live, ok
 
@@ -819,19 +864,22 @@ def advance_batch(bk, rows, steps, KP, KD):
 def step_batch(bk, rows, actions, steps, obs):
     """The gain-schedule step of the rows ``rows`` in one call: each row's action ``actions[n]``
     (12 values) mapped into ``bk.kp[n]``, ``bk.kd[n]`` (:func:`stewart_env.gains._map_action`,
-    its flags into ``bk.flags[n]``), :func:`advance_batch` and the observation of the rows that ran
-    into ``obs[n, :13]``. Returns ``(live, status)``: status 0; 1 when a row of ``rows`` holds no
-    rollout; 2 when an action is not finite. With status 1 or 2 nothing was run."""
-    bad = False
+    its flags into ``bk.flags[n]``; the rows that run mapped in their blocks' threads),
+    :func:`advance_batch` and the observation of the rows that ran into ``obs[n, :13]``.
+    Returns ``(live, status)``: status 0; 1 when a row of ``rows`` holds no rollout; 2 when an
+    action is not finite. With status 1 or 2 nothing was run (the gains and flags are written)."""
     c0, span, kp, kd, flags = bk.c0, bk.span, bk.kp, bk.kd, bk.flags  # taken once (an attribute read costs a reference count)
+    bad = False
     for j in range(rows.shape[0]):
         n = rows[j]
-        f = _map_action(actions[n], c0, span, kp[n], kd[n])
-        flags[n] = f
-        bad |= f == 2
+        for i in range(12):
+            bad |= not np.isfinite(actions[n, i])
     if bad:
+        for j in range(rows.shape[0]):
+            n = rows[j]
+            flags[n] = _map_action(actions[n], c0, span, kp[n], kd[n])
         return rows[:0], 2
-    live, ok = advance_batch(bk, rows, steps, kp, kd)
+    live, ok = _advance_rows(bk, rows, steps, kp, kd, (actions, c0, span, flags))
     if not ok:
         return live, 1
     _observe_many(live, bk.legs.L, bk.legs.dL, bk.k, bk.ref, bk.plan.dt, bk.spec, obs)

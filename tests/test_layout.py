@@ -200,6 +200,49 @@ def test_a_reloaded_batch_row_takes_the_new_rollouts_feed_forward(table1):
         np.testing.assert_array_equal(batch.legs.F[0], alone.legs.F)
 
 
+def test_rollout_batch_step_actions_in_blocks_equals_each_rollouts_step_action(table1, rng):
+    """With a block's width of rows or more running, each block maps its rows' actions in its own
+    thread: every row's gains, clip flag, observation, state and cost equal its own
+    :meth:`Rollout.step_action`'s, and a row of ``rows`` already done has its action mapped all
+    the same (its gains and flag written, nothing run), as before the mapping moved."""
+    from stewart_env._block import WB
+    from stewart_env.gains import TABLE1_BOX, _map_action
+
+    mis = missions.leg_step(table1, 0.1)
+    N = WB + 3
+    kw = dict(t_end=0.05, running_cost=RunningCost(1.0), observe=_spec(table1), gain_box=TABLE1_BOX)
+    batch = RolloutBatch(N, Rollout(table1, mis, **kw), running_cost=RunningCost(1.0), observe=_spec(table1), gain_box=TABLE1_BOX)
+    loners = [Rollout(table1, mis, **kw) for _ in range(N)]
+    for i in range(N):
+        batch.load(i, Rollout(table1, mis, **kw))
+    obs, one = np.zeros((N, 23), np.float32), np.zeros(23, np.float32)
+    c0, span = TABLE1_BOX._log_terms()
+    while not batch.done[0]:  # row 0 alone to its horizon
+        a = rng.uniform(-1.2, 1.2, (N, 12)).astype(np.float32)
+        batch.step_actions(a, 10, obs, rows=np.array([0]))
+        loners[0].step_action(a[0], 10, one)
+    runs = batch.kernel_runs["blocks"]
+    while not batch.done.all():
+        a = rng.uniform(-1.2, 1.2, (N, 12)).astype(np.float32)  # some components clipped
+        live, flags = batch.step_actions(a, 10, obs)
+        kp, kd = batch.gains
+        assert live.tolist() == list(range(1, N))
+        kp0, kd0 = np.empty(6), np.empty(6)
+        assert flags[0] == _map_action(a[0], c0, span, kp0, kd0)  # done: mapped, not run
+        np.testing.assert_array_equal(kp[0], kp0)
+        np.testing.assert_array_equal(kd[0], kd0)
+        for i in live.tolist():
+            f, kp1, kd1 = loners[i].step_action(a[i], 10, one)
+            assert flags[i] == f
+            np.testing.assert_array_equal(kp[i], kp1)
+            np.testing.assert_array_equal(kd[i], kd1)
+            np.testing.assert_array_equal(obs[i, :13], one[:13])
+            assert batch.k[i] == loners[i].k and batch.cost_so_far[i] == loners[i].cost_so_far
+    assert batch.kernel_runs["blocks"] == runs + 5  # every interval of the N - 1 rows ran in blocks
+    for i in range(N):
+        assert batch.rollout(i).result().metrics == pytest.approx(loners[i].result().metrics, nan_ok=True, rel=0, abs=0)
+
+
 def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng):
     """The batch's gain-schedule step (actions mapped, advanced and observed in one call) gives
     every row exactly its own :meth:`Rollout.step_action`: gains, clip flags, state,
