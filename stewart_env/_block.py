@@ -821,27 +821,15 @@ def advance_batch(bk, rows, steps, KP, KD):
 @njit(cache=True)
 def _advance_rows(bk, rows, steps, KP, KD, amap):
     """:func:`advance_batch`, and with actions in ``amap`` (:func:`advance_blocks`) every row of
-    ``rows`` has its action mapped into ``KP``, ``KD`` and its flag first: the rows that run, in
-    their blocks' threads; the others (done, or nothing run: a row holds no rollout) here."""
+    ``rows`` has its action mapped into ``KP``, ``KD`` and its flag first: in the blocks' threads
+    when every row runs in blocks, else here (a row done or holding no rollout, fewer than a block)."""
     st = bk.states
     live, ok = prepare_interval(rows, bk.loaded, st.acc, bk.started, bk.k, bk.plan.n_steps, steps, bk.K1)
-    mapping = amap[0].shape[0] > 0
-    if not ok or live.shape[0] < WB:
-        if mapping:
-            _map_rows(rows, amap, (KP, KD))
+    if not ok or live.shape[0] < WB or live.shape[0] < rows.shape[0]:  # (rarely: a row done, or no blocks) all here
+        _map_rows(rows, amap, (KP, KD))
+        amap = (amap[0][:0], amap[1], amap[2], amap[3])
         if not ok or live.shape[0] == 0:
             return live, ok
-    elif mapping and live.shape[0] < rows.shape[0]:
-        running = np.zeros(bk.k.shape[0], np.bool_)
-        for j in range(live.shape[0]):
-            running[live[j]] = True
-        idle = np.empty(rows.shape[0] - live.shape[0], np.int64)
-        m = 0
-        for j in range(rows.shape[0]):
-            if not running[rows[j]]:
-                idle[m] = rows[j]
-                m += 1
-        _map_rows(idle, amap, (KP, KD))
     if live.shape[0] < WB:
         flim, tau = bk.acts.flim, bk.acts.tau
         ideal = True

@@ -200,6 +200,18 @@ def test_a_reloaded_batch_row_takes_the_new_rollouts_feed_forward(table1):
         np.testing.assert_array_equal(batch.legs.F[0], alone.legs.F)
 
 
+def _assert_row_stepped_as_alone(batch, i, loner, action, flags, obs, one):
+    """Row ``i`` of ``batch``, just stepped with ``action`` (its ``flags``, ``obs``), equals
+    ``loner`` stepped alone with it: the flag, gains, observation, step and cost."""
+    f, kp1, kd1 = loner.step_action(action, 10, one)
+    kp, kd = batch.gains
+    assert flags[i] == f
+    np.testing.assert_array_equal(kp[i], kp1)
+    np.testing.assert_array_equal(kd[i], kd1)
+    np.testing.assert_array_equal(obs[i, :13], one[:13])
+    assert batch.k[i] == loner.k and batch.cost_so_far[i] == loner.cost_so_far
+
+
 def test_rollout_batch_step_actions_in_blocks_equals_each_rollouts_step_action(table1, rng):
     """With a block's width of rows or more running, each block maps its rows' actions in its own
     thread: every row's gains, clip flag, observation, state and cost equal its own
@@ -232,12 +244,7 @@ def test_rollout_batch_step_actions_in_blocks_equals_each_rollouts_step_action(t
         np.testing.assert_array_equal(kp[0], kp0)
         np.testing.assert_array_equal(kd[0], kd0)
         for i in live.tolist():
-            f, kp1, kd1 = loners[i].step_action(a[i], 10, one)
-            assert flags[i] == f
-            np.testing.assert_array_equal(kp[i], kp1)
-            np.testing.assert_array_equal(kd[i], kd1)
-            np.testing.assert_array_equal(obs[i, :13], one[:13])
-            assert batch.k[i] == loners[i].k and batch.cost_so_far[i] == loners[i].cost_so_far
+            _assert_row_stepped_as_alone(batch, i, loners[i], a[i], flags, obs, one)
     assert batch.kernel_runs["blocks"] == runs + 5  # every interval of the N - 1 rows ran in blocks
     for i in range(N):
         assert batch.rollout(i).result().metrics == pytest.approx(loners[i].result().metrics, nan_ok=True, rel=0, abs=0)
@@ -269,14 +276,8 @@ def test_rollout_batch_step_actions_equals_each_rollouts_step_action(table1, rng
     while not batch.done.all():
         a = rng.uniform(-1.2, 1.2, (3, 12)).astype(np.float32)  # some components clipped
         live, flags = batch.step_actions(a, 10, obs)
-        kp, kd = batch.gains
         for i in live.tolist():
-            f, kp1, kd1 = loners[i].step_action(a[i], 10, one)
-            assert flags[i] == f
-            np.testing.assert_array_equal(kp[i], kp1)
-            np.testing.assert_array_equal(kd[i], kd1)
-            np.testing.assert_array_equal(obs[i, :13], one[:13])
-            assert batch.k[i] == loners[i].k and batch.cost_so_far[i] == loners[i].cost_so_far
+            _assert_row_stepped_as_alone(batch, i, loners[i], a[i], flags, obs, one)
             np.testing.assert_array_equal(batch.legs.F[i], loners[i].legs.F)
     assert batch.kernel_runs == {"blocks": 0, "scalar": 20}
     for i in range(3):
