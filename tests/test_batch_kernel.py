@@ -126,7 +126,11 @@ def test_rollout_batch_lanes_at_different_steps(table1, kw):
     template = Rollout(table1, mis, noise_seed=0, **opts)
     batch = RolloutBatch(n, template)
     alone = [None] * n
-    for interval in range(40):
+    # 60 intervals of 1 to 11 steps (6 on average): every row loaded in the first five reaches the
+    # 250-step horizon well before the end (336 steps on average, 250 is 3.6 standard deviations
+    # below), whatever WB and hence the random draws are (40 intervals left WB = 8 with none)
+    finished = set()  # rows seen at their horizon (or failed) and checked there
+    for interval in range(60):
         for i in range(n):
             if interval == (i % 5) or (alone[i] is not None and alone[i].done and rng.uniform() < 0.5):
                 r = Rollout(table1, mis, noise_seed=100 * interval + i, **opts)
@@ -147,8 +151,9 @@ def test_rollout_batch_lanes_at_different_steps(table1, kw):
             np.testing.assert_array_equal(batch.legs.L[i], a.legs.L)
             np.testing.assert_array_equal(batch.legs.F[i], a.legs.F)
             assert batch.iae[i] == a.iae
-    done = [i for i in range(n) if alone[i] is not None and alone[i].done]
-    assert done  # some rows ran to the horizon or failed, and were checked on the way
+            if a.done:
+                finished.add(i)
+    assert len(finished) > n // 2  # most rows ran to the horizon (or failed) and were checked there
 
 
 def test_the_block_width_comes_from_the_cpu_or_the_environment(monkeypatch):
