@@ -772,7 +772,8 @@ def _interval_block(j0, active, states, legs, span, gains, FffN, ref, machines, 
     ``amap``, each rollout's action first mapped into its gains."""
     rows = active[j0 : min(j0 + WB, active.shape[0])]
     _map_rows(rows, amap, gains)
-    advance_block(work_array(), rows, 0, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, _no_recordings())
+    # (np.int64(0), not the literal 0: numba would compile advance_block once more for it)
+    advance_block(work_array(), rows, np.int64(0), states, legs, span, gains, FffN, ref, machines, plan, acts, noises, _no_recordings())
 
 
 @njit(cache=True, parallel=True)

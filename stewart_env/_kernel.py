@@ -314,11 +314,13 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
         at_coarse = sub == 0
         if use_hold and at_coarse and k % hold_every == 0:
             # a controller sample: the command from the (measured) legs, held until the next one
+            # (use_hold is True here: the calls pass it, or its negation, and never a literal
+            # True or False, since numba compiles a callee once more for each literal argument)
             if sensing:
                 jm = max(k - delay, 0)  # before t = 0 the machine was at rest at its start
                 # the legs now, when they are what is measured (a delayed sample reads the history;
                 # the call with the held command below writes all that this one would)
-                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, False, machine, act, scratch, k1, legs) if jm == k else OK
+                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, not use_hold, machine, act, scratch, k1, legs) if jm == k else OK
                 s_i = k // hold_every
                 for i in range(6):
                     Lm = L[i] if jm == k else Lh[jm, i]
@@ -327,9 +329,9 @@ def _advance(state, legs, k_start, k_stop, continuation, kp, kd, Fff, ref, machi
                         Lm += noiseL[s_i, i]
                         dLm += noisedL[s_i, i]
                     Fhold[i] = kp[i] * (refL[j0, i] - Lm) + kd[i] * (refdL[j0, i] - dLm) + Fff[j0, i]
-                st |= closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, True, machine, act, scratch, k1, legs)
+                st |= closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, use_hold, machine, act, scratch, k1, legs)
             else:
-                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, False, machine, act, scratch, k1, legs)
+                st = closed_loop_rhs(x, refL, refdL, Fff, j0, kp, kd, Fhold, not use_hold, machine, act, scratch, k1, legs)
                 for i in range(6):
                     Fhold[i] = U[i]
         else:
@@ -656,7 +658,8 @@ def _rollout_batch(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres,
         state = State(x, new_accumulator(), np.zeros(6), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 6)), np.empty(n_steps + 1))
         legs = Legs(np.empty(6), np.empty(6), np.empty(6), np.empty(6))
         rec = _row(recs, n * np.int64(plan.record))
-        _advance(state, legs, 0, n_steps, False, kp[n], kd[n], _row(FffN, n), ref, _row(machines, n), plan, _row(acts, n), _row(noises, n), rec)
+        # (np.int64(0), np.bool_(False): not literals, which would compile _advance once more)
+        _advance(state, legs, np.int64(0), n_steps, np.bool_(False), kp[n], kd[n], _row(FffN, n), ref, _row(machines, n), plan, _row(acts, n), _row(noises, n), rec)
         _finalize(state.acc, state.Lh, state.Ch, n_steps, plan.dt, ref.A, plan.band, _row(centres, n), metrics[n])
 
 

@@ -219,15 +219,18 @@ class StewartModel:
             raise ValueError(f"home must be a finite pose of shape (6,), got {self.home!r}")
         home.setflags(write=False)
         set_("home", home)
-        # the compiled kernels take the parameters packed as plain arrays
+        # the compiled kernels take the parameters packed as plain arrays: private copies, always
+        # C-ordered and writable (no kernel writes them), so that every model gives the kernels
+        # the same array types (numba compiles a kernel once more for a read-only or a
+        # non-contiguous array: np.ascontiguousarray of a frozen field kept it read-only)
         legp = np.column_stack(
             [self.lower_mass, self.lower_com, self.lower_inertia, self.upper_mass, self.upper_com, self.upper_inertia]
         )
-        set_("_legp", np.ascontiguousarray(legp))
+        set_("_legp", np.array(legp, dtype=float, order="C"))
         set_("_g", np.array([0.0, 0.0, -self.gravity]))
-        set_("_B", np.ascontiguousarray(self.base_joints))
-        set_("_P", np.ascontiguousarray(self.platform_joints))
-        set_("_Ip", np.ascontiguousarray(self.platform_inertia))
+        set_("_B", np.array(self.base_joints, dtype=float, order="C"))
+        set_("_P", np.array(self.platform_joints, dtype=float, order="C"))
+        set_("_Ip", np.array(self.platform_inertia, dtype=float, order="C"))
         # the home pose must lie inside the stroke and away from singularities
         L0 = self.inverse_kinematics(home)
         if np.any(L0 < lo) or np.any(L0 > hi):

@@ -91,7 +91,7 @@ def _gains(name: str, value: Any) -> np.ndarray:
         raise ValueError(f"{name} must be a scalar or 6 gains, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"{name} must be finite and >= 0, got {arr.tolist()}")
-    return arr
+    return np.array(arr, order="C")  # a copy: never the caller's array (read-only or strided ones compile the kernels again)
 
 
 def _batch_gains(name: str, value: Any) -> np.ndarray:
@@ -103,7 +103,7 @@ def _batch_gains(name: str, value: Any) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         bad = np.argwhere(~np.isfinite(arr) | (arr < 0))[0]
         raise ValueError(f"{name} must be finite and >= 0; {name}[{bad[0]}, {bad[1]}] = {arr[tuple(bad)]}")
-    return np.ascontiguousarray(arr)
+    return np.array(arr, order="C")  # a copy: never the caller's array (read-only or strided ones compile the kernels again)
 
 
 @dataclass(frozen=True)
@@ -247,7 +247,9 @@ def _setup(model: StewartModel, mission: Mission, opts: SimOptions) -> dict:
             dnorm = np.where(np.abs(d) >= 1e-3 * A, d / A, 0.0)
     else:
         A, dnorm = 1.0, np.zeros(6)
-    Lr, dLr, pose = np.ascontiguousarray(Lr), np.ascontiguousarray(dLr), np.ascontiguousarray(pose)
+    # copies, C-ordered and writable whatever the mission returned (a frozen table would make the
+    # kernels compile once more for read-only arrays)
+    Lr, dLr, pose = (np.array(a, dtype=float, order="C") for a in (Lr, dLr, pose))
     n_fine = int(math.ceil(STARTUP_SPAN / dt - 1e-9)) if const and hold_every == 0 else 0
     return dict(
         x0=x0, Lr=Lr, dLr=dLr, gravity_compensation=bool(opts.gravity_compensation),
