@@ -269,3 +269,32 @@ def test_noise_draws_are_kept_by_their_seeds(table1):
     fresh = np.random.default_rng([3, 0])
     np.testing.assert_array_equal(nL[0], fresh.normal(0.0, 1.0, nL[0].shape) * 1e-6)
     np.testing.assert_array_equal(ndL[0], fresh.normal(0.0, 1.0, ndL[0].shape) * 1.4e-3)
+
+
+def test_the_kernels_get_one_array_type_whatever_the_caller_gave(table1):
+    """Read-only and strided gains, a machine unpickled (its arrays writable) or whose joints came
+    in Fortran order, and missions with frozen tables all reach the compiled kernels as the same
+    numba types as plain arrays (private C-ordered writable copies): numba compiles a kernel once
+    more for each new type (read-only, another layout), seconds each in every fresh process. Fails
+    when a copy is dropped (np.ascontiguousarray keeps a C-ordered read-only array read-only)."""
+    import numba
+
+    from stewart_env.simulator import SimOptions, _batch_gains, _gains, _setup
+
+    import pickle
+
+    fortran = table1.replace(base_joints=np.asfortranarray(table1.base_joints), platform_joints=np.asfortranarray(table1.platform_joints))
+    for other in (pickle.loads(pickle.dumps(table1)), fortran, table1.replace(payload=50.0)):  # unpickled: writable arrays
+        assert numba.typeof(other.kernel_params()) == numba.typeof(table1.kernel_params())
+    kp = np.full(6, 5e5)
+    ro = kp.copy()
+    ro.setflags(write=False)
+    strided = np.repeat(kp, 2)[::2]
+    for g in (ro, strided, list(kp), 5e5):
+        assert numba.typeof(_gains("kp", g)) == numba.typeof(_gains("kp", kp))
+        assert numba.typeof(_batch_gains("kp", np.broadcast_to(np.asarray(g, float), (3, 6)))) == numba.typeof(_batch_gains("kp", np.tile(kp, (3, 1))))
+    np.testing.assert_array_equal(_gains("kp", strided), kp)  # the values are kept
+    opts = SimOptions(t_end=0.05)
+    ref = numba.typeof(_setup(table1, missions.leg_step(table1, 0.1), opts)["ref"])
+    for mis in (missions.step(table1.home + np.array([0.01, 0, 0.02, 0, 0, 0])), missions.hold(), missions.circle()):
+        assert numba.typeof(_setup(table1, mis, opts)["ref"]) == ref, mis.name
