@@ -90,6 +90,14 @@ def _as_leg_array(name: str, value: Any, width: int | None) -> np.ndarray:
     return arr
 
 
+def _kernel_array(a: Any) -> np.ndarray:
+    """``a`` as the compiled kernels take every array: a private float copy, C-ordered and
+    writable (no kernel writes it). numba compiles a kernel once more for each new argument type,
+    and a read-only or non-contiguous array is one: ``np.ascontiguousarray`` of a frozen field, a
+    caller's read-only or strided gains or a mission's frozen table compiled every kernel again."""
+    return np.array(a, dtype=float, order="C")
+
+
 @dataclass(frozen=True, eq=False)
 class StewartModel:
     """A 6-UPS Stewart manipulator with two-body legs.
@@ -219,18 +227,16 @@ class StewartModel:
             raise ValueError(f"home must be a finite pose of shape (6,), got {self.home!r}")
         home.setflags(write=False)
         set_("home", home)
-        # the compiled kernels take the parameters packed as plain arrays: private copies, always
-        # C-ordered and writable (no kernel writes them), so that every model gives the kernels
-        # the same array types (numba compiles a kernel once more for a read-only or a
-        # non-contiguous array: np.ascontiguousarray of a frozen field kept it read-only)
+        # the compiled kernels take the parameters packed as plain arrays (_kernel_array: every
+        # model, fresh or unpickled, gives them the same array types)
         legp = np.column_stack(
             [self.lower_mass, self.lower_com, self.lower_inertia, self.upper_mass, self.upper_com, self.upper_inertia]
         )
-        set_("_legp", np.array(legp, dtype=float, order="C"))
-        set_("_g", np.array([0.0, 0.0, -self.gravity]))
-        set_("_B", np.array(self.base_joints, dtype=float, order="C"))
-        set_("_P", np.array(self.platform_joints, dtype=float, order="C"))
-        set_("_Ip", np.array(self.platform_inertia, dtype=float, order="C"))
+        set_("_legp", _kernel_array(legp))
+        set_("_g", _kernel_array([0.0, 0.0, -self.gravity]))
+        set_("_B", _kernel_array(self.base_joints))
+        set_("_P", _kernel_array(self.platform_joints))
+        set_("_Ip", _kernel_array(self.platform_inertia))
         # the home pose must lie inside the stroke and away from singularities
         L0 = self.inverse_kinematics(home)
         if np.any(L0 < lo) or np.any(L0 > hi):

@@ -24,7 +24,7 @@ from .actuators import Actuator, Sensor
 from .cost import RunningCost
 from .gains import GainBox
 from .missions import Mission
-from .model import StewartModel
+from .model import StewartModel, _kernel_array
 
 __all__ = ["Trajectory", "SimOptions", "StepPlan", "plan_steps", "multiple_of_dt", "Rollout", "RolloutBatch", "ClosedLoopRollout", "ObsSpec", "observe_legs", "Legs",
            "STATUS_OK", "STATUS_SINGULAR", "STATUS_STROKE", "STATUS_DIVERGED", "STATUS_NO_HOLD", "simulate", "simulate_batch", "hold_equilibrium", "settling_time", "DEFAULT_DT", "SETTLING_BAND", "MAX_STEPS"]
@@ -91,7 +91,7 @@ def _gains(name: str, value: Any) -> np.ndarray:
         raise ValueError(f"{name} must be a scalar or 6 gains, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"{name} must be finite and >= 0, got {arr.tolist()}")
-    return np.array(arr, order="C")  # a copy: never the caller's array (read-only or strided ones compile the kernels again)
+    return _kernel_array(arr)
 
 
 def _batch_gains(name: str, value: Any) -> np.ndarray:
@@ -103,7 +103,7 @@ def _batch_gains(name: str, value: Any) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         bad = np.argwhere(~np.isfinite(arr) | (arr < 0))[0]
         raise ValueError(f"{name} must be finite and >= 0; {name}[{bad[0]}, {bad[1]}] = {arr[tuple(bad)]}")
-    return np.array(arr, order="C")  # a copy: never the caller's array (read-only or strided ones compile the kernels again)
+    return _kernel_array(arr)
 
 
 @dataclass(frozen=True)
@@ -247,9 +247,7 @@ def _setup(model: StewartModel, mission: Mission, opts: SimOptions) -> dict:
             dnorm = np.where(np.abs(d) >= 1e-3 * A, d / A, 0.0)
     else:
         A, dnorm = 1.0, np.zeros(6)
-    # copies, C-ordered and writable whatever the mission returned (a frozen table would make the
-    # kernels compile once more for read-only arrays)
-    Lr, dLr, pose = (np.array(a, dtype=float, order="C") for a in (Lr, dLr, pose))
+    Lr, dLr, pose = _kernel_array(Lr), _kernel_array(dLr), _kernel_array(pose)
     n_fine = int(math.ceil(STARTUP_SPAN / dt - 1e-9)) if const and hold_every == 0 else 0
     return dict(
         x0=x0, Lr=Lr, dLr=dLr, gravity_compensation=bool(opts.gravity_compensation),

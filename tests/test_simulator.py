@@ -277,11 +277,11 @@ def test_the_kernels_get_one_array_type_whatever_the_caller_gave(table1):
     numba types as plain arrays (private C-ordered writable copies): numba compiles a kernel once
     more for each new type (read-only, another layout), seconds each in every fresh process. Fails
     when a copy is dropped (np.ascontiguousarray keeps a C-ordered read-only array read-only)."""
+    import pickle
+
     import numba
 
     from stewart_env.simulator import SimOptions, _batch_gains, _gains, _setup
-
-    import pickle
 
     fortran = table1.replace(base_joints=np.asfortranarray(table1.base_joints), platform_joints=np.asfortranarray(table1.platform_joints))
     for other in (pickle.loads(pickle.dumps(table1)), fortran, table1.replace(payload=50.0)):  # unpickled: writable arrays
