@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["iqm", "aggregate", "stratified_bootstrap_ci", "probability_of_improvement", "interval_estimates", "grouped_interval_estimates", "group_weights", "curve_iqm"]
+__all__ = ["iqm", "AGGREGATES", "ROW_AGGREGATES", "aggregate", "stratified_bootstrap_ci", "probability_of_improvement", "interval_estimates", "grouped_interval_estimates", "group_weights", "curve_iqm"]
 
 
 def iqm(x: np.ndarray) -> float:
@@ -28,15 +28,31 @@ AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {
     "mean": lambda x: float(np.mean(np.asarray(x, float))),
 }
 
+#: Each aggregate of :data:`AGGREGATES` over the rows of a ``(reps, k)`` array at once: row ``r``
+#: gives exactly the aggregate of row ``r`` alone (the same partition and the same summation over
+#: each row, so every bootstrap replicate keeps its value to the last bit; tested), in one call
+#: instead of one per replicate.
+ROW_AGGREGATES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "iqm": lambda X: np.asarray(sps.trim_mean(X, 0.25, axis=1), float),
+    "median": lambda X: np.median(X, axis=1),
+    "mean": lambda X: np.mean(X, axis=1),
+}
+
 
 def aggregate(scores: np.ndarray) -> dict[str, float]:
     return {k: f(scores) for k, f in AGGREGATES.items()}
 
 
 def stratified_bootstrap_ci(
-    scores: np.ndarray, fn: Callable[[np.ndarray], float], *, reps: int = 2000, alpha: float = 0.05, seed: int = 0
-) -> tuple[float, float]:
-    """Percentile CI of ``fn(scores)``, resampling the runs of each task (column) independently."""
+    scores: np.ndarray, fn: Callable[[np.ndarray], float], *, reps: int = 2000, alpha: float = 0.05, seed: int = 0,
+    batched: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[float, float]:  # fmt: skip
+    """Percentile CI of ``fn(scores)``, resampling the runs of each task (column) independently.
+
+    ``batched``, if given, computes ``fn`` of every replicate at once: it takes the resampled
+    matrices stacked ``(reps, runs, tasks)`` and returns the ``reps`` values, each equal to ``fn``
+    of its matrix (as :data:`ROW_AGGREGATES` does for the standard aggregates); the replicates,
+    and so the interval, are the same either way."""
     s = np.asarray(scores, dtype=float)
     if s.ndim == 1:
         s = s[:, None]
@@ -46,16 +62,24 @@ def stratified_bootstrap_ci(
         return v, v
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, n, (reps, n, m))
-    boot = np.array([fn(np.take_along_axis(s, idx[r], axis=0)) for r in range(reps)])
+    if batched is not None:
+        boot = np.asarray(batched(s[idx, np.arange(m)]), float)  # [r, i, j] = s[idx[r, i, j], j]
+    else:
+        boot = np.array([fn(np.take_along_axis(s, idx[r], axis=0)) for r in range(reps)])
     lo, hi = np.quantile(boot, [alpha / 2, 1 - alpha / 2])
     return float(lo), float(hi)
+
+
+def _over_all(k: str) -> Callable[[np.ndarray], np.ndarray]:
+    """Aggregate ``k`` of each replicate ``(runs, tasks)`` over all its scores, for ``reps`` at once."""
+    return lambda S: ROW_AGGREGATES[k](S.reshape(S.shape[0], -1))
 
 
 def interval_estimates(scores: np.ndarray, *, reps: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
     """``{aggregate: {"value", "ci_low", "ci_high"}}`` for IQM, median and mean."""
     out = {}
     for k, f in AGGREGATES.items():
-        lo, hi = stratified_bootstrap_ci(scores, f, reps=reps, seed=seed)
+        lo, hi = stratified_bootstrap_ci(scores, f, reps=reps, seed=seed, batched=_over_all(k))
         out[k] = {"value": f(scores), "ci_low": lo, "ci_high": hi}
     return out
 
@@ -70,9 +94,24 @@ def grouped_interval_estimates(scores: np.ndarray, groups: list[str], *, reps: i
     out = {}
     for k, f in AGGREGATES.items():
         fn = lambda x, f=f: float(np.mean([f(x[:, c]) for c in cols]))  # noqa: E731
-        lo, hi = stratified_bootstrap_ci(s, fn, reps=reps, seed=seed)
+        lo, hi = stratified_bootstrap_ci(s, fn, reps=reps, seed=seed, batched=lambda S, k=k: _grouped_rows(S, cols, k))
         out[k] = {"value": fn(s), "ci_low": lo, "ci_high": hi}
     return out
+
+
+def _grouped_rows(S: np.ndarray, cols: list[np.ndarray], k: str) -> np.ndarray:
+    """:func:`grouped_interval_estimates`' aggregate ``k`` of every replicate of ``S``
+    ``(reps, runs, tasks)`` at once: each group's aggregate, then their mean, row by row. Each
+    row holds its group's scores in the order ``AGGREGATES[k](x[:, c])`` reads them, so the values
+    are the same to the last bit: the IQM ravels ``x[:, c]`` (row by row), while the mean sums it
+    in memory order, which for that indexed copy is column by column."""
+    reps = S.shape[0]
+    per = []
+    for c in cols:
+        X = S[:, :, c]  # (reps, runs, group's tasks)
+        X = X.transpose(0, 2, 1) if k == "mean" else X
+        per.append(ROW_AGGREGATES[k](X.reshape(reps, -1)))
+    return np.mean(np.stack(per, axis=1), axis=1)
 
 
 def group_weights(groups: list[str], aggregate: str) -> dict[str, float]:
@@ -93,6 +132,15 @@ def _poi(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(vals))
 
 
+def _poi_rows(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """:func:`_poi` of every replicate at once, ``X`` (reps, n, m) against ``Y`` (reps, k, m). The
+    same values: each task's share is a sum of halves, exact in any order, over ``n k``; their mean
+    over the tasks is taken row by row as :func:`_poi` takes it."""
+    a, b = X[:, :, None, :], Y[:, None, :, :]
+    per_task = ((a < b) + 0.5 * (a == b)).sum(axis=(1, 2)) / (X.shape[1] * Y.shape[1])
+    return np.mean(per_task, axis=1)
+
+
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, *, reps: int = 2000, seed: int = 0) -> dict[str, float]:
     """P(a run of X has a lower cost than a run of Y on a task), with a stratified bootstrap CI."""
     x = np.atleast_2d(np.asarray(x, float))
@@ -103,12 +151,12 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, *, reps: int = 2000
     if x.shape[0] == 1 and y.shape[0] == 1:
         return {"value": p, "ci_low": p, "ci_high": p}
     rng = np.random.default_rng(seed)
-    boot = []
-    for _ in range(reps):
-        xi = np.take_along_axis(x, rng.integers(0, x.shape[0], x.shape), axis=0)
-        yi = np.take_along_axis(y, rng.integers(0, y.shape[0], y.shape), axis=0)
-        boot.append(_poi(xi, yi))
-    lo, hi = np.quantile(boot, [0.025, 0.975])
+    ix, iy = np.empty((reps,) + x.shape, np.int64), np.empty((reps,) + y.shape, np.int64)
+    for r in range(reps):  # (the draws in the order one replicate at a time takes them)
+        ix[r] = rng.integers(0, x.shape[0], x.shape)
+        iy[r] = rng.integers(0, y.shape[0], y.shape)
+    m = np.arange(x.shape[1])
+    lo, hi = np.quantile(_poi_rows(x[ix, m], y[iy, m]), [0.025, 0.975])
     return {"value": p, "ci_low": float(lo), "ci_high": float(hi)}
 
 
@@ -119,7 +167,7 @@ def curve_iqm(curves: np.ndarray, *, reps: int = 1000, seed: int = 0) -> dict[st
     for j in range(c.shape[1]):
         col = c[:, j]
         v.append(iqm(col))
-        a, b = stratified_bootstrap_ci(col[:, None], iqm, reps=reps, seed=seed)
+        a, b = stratified_bootstrap_ci(col[:, None], iqm, reps=reps, seed=seed, batched=_over_all("iqm"))
         lo.append(a)
         hi.append(b)
     return {"iqm": v, "ci_low": lo, "ci_high": hi}

@@ -30,6 +30,50 @@ def test_bootstrap_ci():
     assert stats.stratified_bootstrap_ci(np.array([[2.0, 3.0]]), stats.iqm) == (2.5, 2.5)
 
 
+def _per_replicate_ci(s, fn, reps, seed):
+    """The bootstrap interval as first defined: ``fn`` of each resampled matrix, one at a time."""
+    idx = np.random.default_rng(seed).integers(0, s.shape[0], (reps,) + s.shape)
+    boot = np.array([fn(np.take_along_axis(s, idx[r], axis=0)) for r in range(reps)])
+    return tuple(float(v) for v in np.quantile(boot, [0.025, 0.975]))
+
+
+def test_bootstrap_replicates_at_once_equal_one_at_a_time_to_the_last_bit():
+    """The board's intervals take every replicate in one array call (IQM, median and mean of all
+    scores, of mission groups weighing the same, and the probability of improvement); each must
+    equal its replicate computed alone, bit for bit, or the committed boards would change. Cases:
+    ties (rounded scores), a NaN, magnitudes over 16 decades, groups of one to several columns."""
+    rng = np.random.default_rng(11)
+    for case in range(12):
+        n, m, reps = int(rng.integers(2, 7)), int(rng.integers(2, 16)), int(rng.integers(10, 40))
+        s = rng.lognormal(0.0, 1.0, (n, m))
+        if case % 4 == 1:
+            s = np.round(s, 1)
+        elif case % 4 == 2:
+            s[rng.integers(n), rng.integers(m)] = np.nan
+        elif case % 4 == 3:
+            s *= 10.0 ** rng.uniform(-8, 8, (n, m))
+        ie = stats.interval_estimates(s, reps=reps, seed=case)
+        groups = [f"g{g}" for g in rng.integers(0, min(m, 4), m)]
+        ge = stats.grouped_interval_estimates(s, groups, reps=reps, seed=case)
+        cols = [np.array([j for j, g in enumerate(groups) if g == name]) for name in dict.fromkeys(groups)]
+        for k, f in stats.AGGREGATES.items():
+            assert np.array_equal((ie[k]["ci_low"], ie[k]["ci_high"]), _per_replicate_ci(s, f, reps, case), equal_nan=True), (case, k)
+            grouped = lambda x, f=f: float(np.mean([f(x[:, c]) for c in cols]))  # noqa: E731
+            assert np.array_equal((ge[k]["ci_low"], ge[k]["ci_high"]), _per_replicate_ci(s, grouped, reps, case), equal_nan=True), (case, k, groups)
+        c = stats.curve_iqm(s, reps=reps, seed=case)
+        for j in range(m):
+            assert np.array_equal((c["ci_low"][j], c["ci_high"][j]), _per_replicate_ci(s[:, j : j + 1], stats.iqm, reps, case), equal_nan=True), (case, j)
+        y = np.round(rng.lognormal(0.0, 1.0, (int(rng.integers(1, 6)), m)), 1)
+        p = stats.probability_of_improvement(s, y, reps=reps, seed=case)
+        r = np.random.default_rng(case)
+        boot = []
+        for _ in range(reps):  # the draws and _poi of each replicate, one at a time
+            xi = np.take_along_axis(s, r.integers(0, s.shape[0], s.shape), axis=0)
+            yi = np.take_along_axis(y, r.integers(0, y.shape[0], y.shape), axis=0)
+            boot.append(stats._poi(xi, yi))
+        assert (p["ci_low"], p["ci_high"]) == tuple(float(v) for v in np.quantile(boot, [0.025, 0.975]))
+
+
 def test_probability_of_improvement_on_known_inputs():
     x = np.array([[1.0], [2.0]])
     y = np.array([[3.0], [4.0]])
