@@ -156,7 +156,9 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, *, reps: int = 2000
         ix[r] = rng.integers(0, x.shape[0], x.shape)
         iy[r] = rng.integers(0, y.shape[0], y.shape)
     m = np.arange(x.shape[1])
-    lo, hi = np.quantile(_poi_rows(x[ix, m], y[iy, m]), [0.025, 0.975])
+    step = max(1, (1 << 22) // (x.size * y.shape[0]))  # replicates per call: at most 4M comparisons at once
+    boot = np.concatenate([_poi_rows(x[ix[r : r + step], m], y[iy[r : r + step], m]) for r in range(0, reps, step)])
+    lo, hi = np.quantile(boot, [0.025, 0.975])
     return {"value": p, "ci_low": float(lo), "ci_high": float(hi)}
 
 

@@ -72,6 +72,13 @@ def test_bootstrap_replicates_at_once_equal_one_at_a_time_to_the_last_bit():
             yi = np.take_along_axis(y, r.integers(0, y.shape[0], y.shape), axis=0)
             boot.append(stats._poi(xi, yi))
         assert (p["ci_low"], p["ci_high"]) == tuple(float(v) for v in np.quantile(boot, [0.025, 0.975]))
+    # many runs and tasks: the replicates go in several calls (bounded memory), the same numbers
+    x, y = np.round(rng.random((40, 30)), 2), np.round(rng.random((40, 30)), 2)
+    p, r, boot = stats.probability_of_improvement(x, y, reps=200, seed=1), np.random.default_rng(1), []
+    for _ in range(200):
+        xi = np.take_along_axis(x, r.integers(0, 40, x.shape), axis=0)
+        boot.append(stats._poi(xi, np.take_along_axis(y, r.integers(0, 40, y.shape), axis=0)))
+    assert (p["ci_low"], p["ci_high"]) == tuple(float(v) for v in np.quantile(boot, [0.025, 0.975]))
 
 
 def test_probability_of_improvement_on_known_inputs():
