@@ -887,6 +887,8 @@ class RolloutBatch:
         S = template._noise.L.shape[0]
         self._noises = Noise(np.zeros((N, S, 6)), np.zeros((N, S, 6)))
         self._rollouts: list[Rollout | None] = [None] * N
+        self._views: list[tuple | None] = [None] * N  # row n's (State, Legs) of views, made once (the arrays stay the batch's)
+        self._copied_from: list[Rollout | None] = [None] * N  # the rollout as built whose copy load_copy last put in row n
         self._loaded = np.zeros(N, bool)
         self._refs_seen: dict = {}  # id -> a reference found equal to the template's (kept)
         self._kp_last = np.zeros((N, 6))
@@ -914,9 +916,13 @@ class RolloutBatch:
     def __getstate__(self) -> dict:
         d = self.__dict__.copy()
         del d["_bk"]  # the compiled view of the same arrays, rebuilt on unpickling
+        d["_views"] = [None] * self.n  # views of these arrays, made again on the copies
+        d["_copied_from"] = [None] * self.n  # (the next load_copy of a row then loads it in full)
         return d
 
     def __setstate__(self, d: dict) -> None:
+        d.setdefault("_views", [None] * d["n"])  # (a batch pickled by an older version)
+        d.setdefault("_copied_from", [None] * d["n"])
         self.__dict__.update(d)
         self._acts = ActuatorParams(self._flim, self._tau)
         for i, r in enumerate(self._rollouts):  # each loaded rollout looks at its row again (pickle copies views)
@@ -926,9 +932,11 @@ class RolloutBatch:
 
     def _link(self, i: int, rollout: Rollout) -> None:
         """``rollout``'s state and legs become views of row ``i``."""
-        st, lg = self._states, self._legs
-        rollout._state = State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i])
-        rollout._legs = Legs(lg.L[i], lg.dL[i], lg.F[i], lg.U[i])
+        v = self._views[i]
+        if v is None:
+            st, lg = self._states, self._legs
+            v = self._views[i] = (State(st.x[i], st.acc[i], st.Fhold[i], st.Lh[i], st.dLh[i], st.Ch[i]), Legs(lg.L[i], lg.dL[i], lg.F[i], lg.U[i]))
+        rollout._state, rollout._legs = v
         rollout._rk_view = None  # rebuilt on the row's arrays when next needed
 
     # ------------------------------------------------------------------ rows
@@ -968,6 +976,32 @@ class RolloutBatch:
         self.started[i] = False
         self._rollouts[i] = rollout
         self._loaded[i] = True
+        self._copied_from[i] = None
+
+    def load_copy(self, i: int, template: Rollout) -> Rollout:
+        """Row ``i`` runs a fresh copy of ``template`` (a rollout as built, not started: what
+        :meth:`Rollout._fresh_copy` makes of it), which is returned; as :meth:`load` of that copy.
+        When the row's last rollout was a copy of the same template, the row already holds its
+        machine, actuator, feed-forward and noise, and only the start state is put back (an
+        episode that repeats its set-up: a third of the time of a copy and a load)."""
+        if self._copied_from[i] is not template or template.started:
+            r = template._fresh_copy()
+            self.load(i, r)
+            self._copied_from[i] = template
+            return r
+        r = object.__new__(Rollout)
+        r.__dict__.update(template.__dict__)  # what _fresh_copy shares (only read), then the row's views
+        self._link(i, r)
+        st, src = self._states, template._state
+        st.x[i] = src.x
+        st.acc[i] = src.acc
+        st.Fhold[i] = src.Fhold
+        self.k[i] = 0
+        self._cont[i] = False
+        self.started[i] = False
+        self._rollouts[i] = r
+        self._loaded[i] = True
+        return r
 
     def clear(self, i: int | np.ndarray) -> None:
         """Row ``i`` (or the rows ``i``, an array of indices) holds no rollout (until the next :meth:`load`)."""

@@ -310,6 +310,45 @@ def test_a_fresh_copy_of_a_rollout_runs_as_a_new_one(table1):
         a._fresh_copy()
 
 
+def test_a_batch_row_restarts_a_copy_of_its_template_as_a_full_load_would(table1):
+    """``RolloutBatch.load_copy`` (the vector env's start of an episode that repeats its set-up)
+    puts back only the start state when the row's last rollout was a copy of the same template.
+    Every episode's numbers equal those of a fresh copy loaded in full, also when the row ran
+    another set-up in between (another platform mass, actuator and sensor noise), loaded by
+    ``load`` or by ``load_copy``, which must then load the row's machine, actuator and noise again."""
+    mis = missions.leg_step(table1, 0.1)
+    sensor = {"length_noise": 1e-6, "rate_noise": 1.4e-3, "delay": 1e-3}
+    real = dict(actuator={"force_limit": 4400.0, "time_constant": 0.0064}, control_period=1e-3, sensor=sensor)
+    heavy = table1.replace(platform_mass=1.5 * table1.platform_mass)
+    a = Rollout(table1, mis, t_end=0.1, **real, noise_seed=1)
+    b = Rollout(heavy, mis, t_end=0.1, actuator={"force_limit": 3000.0}, control_period=1e-3, sensor=sensor, noise_seed=2)
+
+    def run(batch, r):
+        while not batch.done[1]:
+            batch.advance(7, np.full((2, 6), 2e5), np.full((2, 6), 2e4), rows=[1])
+        assert batch.rollout(1) is r
+        return r.result().metrics
+
+    ref_a, ref_b = RolloutBatch(2, a), RolloutBatch(2, a)
+    ref_a.load(1, a._fresh_copy())
+    ref_b.load(1, b._fresh_copy())
+    want = {"a": run(ref_a, ref_a.rollout(1)), "b": run(ref_b, ref_b.rollout(1))}
+    assert want["a"] != pytest.approx(want["b"], nan_ok=True, rel=0, abs=0)
+    batch = RolloutBatch(2, a)
+    for name, how in (("a", "copy"), ("a", "copy"), ("b", "copy"), ("a", "copy"), ("b", "load"), ("a", "copy"), ("a", "copy")):
+        template = a if name == "a" else b
+        if how == "copy":
+            r = batch.load_copy(1, template)
+        else:
+            r = template._fresh_copy()
+            batch.load(1, r)
+        assert r is not template and not r.started and r.k == 0
+        assert run(batch, r) == pytest.approx(want[name], nan_ok=True, rel=0, abs=0), (name, how)
+    assert not a.started and not b.started  # the templates are only read
+    with pytest.raises(RuntimeError, match="not started"):
+        batch.load_copy(0, r)
+
+
 def test_rollout_api_refuses_misuse(table1):
     mis = missions.leg_step(table1, 0.1)
     r = Rollout(table1, mis, t_end=0.1)

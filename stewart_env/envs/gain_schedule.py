@@ -121,12 +121,21 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         return obs.copy(), {"payload": self._payload, "sources": dict(self.task.sources)}
 
     def _start_rollout(self, kp: np.ndarray) -> Rollout:
+        """The episode's rollout, not started (a hold start holds with ``kp``): a fresh copy of the
+        rollout as built of its set-up (:meth:`_start_template`)."""
+        r, kept = self._start_template(kp)
+        return r._fresh_copy() if kept else r
+
+    def _start_template(self, kp: np.ndarray) -> tuple[Rollout, bool]:
+        """``(rollout, kept)``: the rollout as built of this episode's set-up, kept to be copied
+        for each episode of it (``kept``; a copy is what the episode runs), or a new rollout to run
+        as it is (a set-up that cannot be keyed)."""
         p = self._pristine
         if p is not None and len(p) > 4 and p[0] is self.model and p[1] is self.mission:  # the objects its set-up key was made of,
             task, episode, seed, rc, spec = p[4]  # unchanged (each is frozen): the key is too
             if task is self.task and episode is self.episode and seed == self._noise_seed and rc is self._running_cost and spec is self._obs_spec:
                 if p[2][-1] is None or p[2][-1] == np.asarray(kp, float).tobytes():
-                    return p[3]._fresh_copy()
+                    return p[3], True
         kw = self._sim_kwargs()
         hold = kw.get("start") == "hold"
         if hold:
@@ -141,16 +150,16 @@ class StewartGainScheduleEnv(StewartTaskEnv):
             key = None
         p = self._pristine
         if key is not None and p is not None and p[0] is self.model and p[1] is self.mission and p[2] == key:
-            return p[3]._fresh_copy()  # the same set-up as an earlier episode's
+            return p[3], True  # the same set-up as an earlier episode's
         r = Rollout(
             self.model, self.mission, setup_cache=self._setup_cache, running_cost=self._running_cost, observe=self._obs_spec,
             gain_box=self.task.gain_box, **kw,
         )  # fmt: skip
         if key is None:
-            return r
+            return r, False
         made_of = (self.task, self.episode, self._noise_seed, self._running_cost, self._obs_spec)
         self._pristine = (self.model, self.mission, key, r, made_of)  # kept as built: the next episode of this set-up copies it
-        return r._fresh_copy()
+        return r, True
 
     def step(self, action: Any):
         if self._needs_reset:

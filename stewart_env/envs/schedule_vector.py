@@ -62,6 +62,8 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         self._loaded = np.zeros(N, dtype=bool)
         self._needs_reset = np.ones(N, dtype=bool)  # each slot's env._needs_reset, as an array
         self._all_mid = False  # every slot loaded and mid-episode: the next step may take _step_all
+        self._ones = np.ones(N, bool)  # templates of the mid-episode infos' columns (copied, never handed out)
+        self._nones = np.full(N, None, dtype=object)
 
     # ------------------------------------------------------------------ per-episode work, per slot
     def _reset_slot(self, i: int, seed: int | None, options: dict | None, clear: bool = True):
@@ -77,11 +79,15 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         return obs, info
 
     def _start_slot(self, i: int, kp: np.ndarray) -> None:
-        """Build slot i's rollout (a hold start needs the first gains) and load it into the batch."""
+        """Start slot i's rollout (a hold start needs the first gains) in its batch row: a copy of
+        the env's rollout as built for this set-up (``RolloutBatch.load_copy``), or a new one."""
         env = self.envs[i]
-        r = env._start_rollout(kp)
+        r, kept = env._start_template(kp)
+        if kept:
+            r = self._batch.load_copy(i, r)
+        else:
+            self._batch.load(i, r)
         env._rollout = r
-        self._batch.load(i, r)
         self._loaded[i] = True
 
     # ------------------------------------------------------------------ gymnasium API
@@ -156,11 +162,7 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         terminated[st] = failed[st]
         truncated[st] = done[st] & ~failed[st]
         if not finals and len(stepping) == N:  # the common step: every slot mid-episode
-            infos = {
-                "kp": kp.copy(), "_kp": np.ones(N, bool), "kd": kd.copy(), "_kd": np.ones(N, bool),
-                "t": t.astype(float), "_t": np.ones(N, bool), "action_clipped": clipped.copy(), "_action_clipped": np.ones(N, bool),
-                "failure": np.full(N, None, dtype=object), "_failure": np.ones(N, bool),
-            }  # fmt: skip
+            infos = self._mid_infos(kp, kd, t.astype(float), clipped.copy())
             self._autoreset = terminated | truncated
             self._all_mid = bool(self._loaded.all() and not self._autoreset.any() and not self._needs_reset.any())
             return self._obs.copy(), rewards, terminated, truncated, infos
@@ -203,12 +205,18 @@ class StewartGainScheduleVectorEnv(VectorEnv):
         rewards = -(total - self._cost_so_far)
         self._cost_so_far = total
         self._all_mid = True
-        infos = {
-            "kp": kp.copy(), "_kp": np.ones(N, bool), "kd": kd.copy(), "_kd": np.ones(N, bool),
-            "t": t, "_t": np.ones(N, bool), "action_clipped": clipped, "_action_clipped": np.ones(N, bool),
-            "failure": np.full(N, None, dtype=object), "_failure": np.ones(N, bool),
+        return self._obs.copy(), rewards, failed, np.zeros(N, bool), self._mid_infos(kp, kd, t, clipped)
+
+    def _mid_infos(self, kp: np.ndarray, kd: np.ndarray, t: np.ndarray, clipped: np.ndarray) -> dict:
+        """The batched infos of a step in which every slot is mid-episode: what ``merge_infos``
+        makes of the slots' infos, built at once (new arrays; the masks and the ``failure`` column
+        copied from templates, a third of the time of building them)."""
+        ones, nones = self._ones, self._nones
+        return {
+            "kp": kp.copy(), "_kp": ones.copy(), "kd": kd.copy(), "_kd": ones.copy(),
+            "t": t, "_t": ones.copy(), "action_clipped": clipped, "_action_clipped": ones.copy(),
+            "failure": nones.copy(), "_failure": ones.copy(),
         }  # fmt: skip
-        return self._obs.copy(), rewards, failed, np.zeros(N, bool), infos
 
     def render(self):
         for i in range(self.num_envs):
