@@ -654,15 +654,22 @@ class Rollout:
         mission, options, start state and noise, shared (they are only read), and state, legs and
         recording of its own. An env whose next episode has the same set-up takes one instead of
         building the rollout again (a tenth of the time)."""
-        if self._started:
-            raise RuntimeError("only a rollout that has not started can be copied fresh")
-        new = object.__new__(Rollout)
-        new.__dict__.update(self.__dict__)
+        new = self._setup_copy()
         st = self._state
         new._state = State(st.x.copy(), st.acc.copy(), st.Fhold.copy(), np.empty_like(st.Lh), np.empty_like(st.dLh), np.empty_like(st.Ch))
         new._legs = Legs(np.empty(6), np.empty(6), np.empty(6), np.empty(6))
         if self.record:  # (a rollout that does not record never writes its one-row recording)
             new._rec = Recording(*(np.zeros(a.shape) for a in self._rec))
+        return new
+
+    def _setup_copy(self) -> "Rollout":
+        """A new rollout object sharing this one's set-up (only read), its state and legs still
+        this one's until the caller gives it its own (:meth:`_fresh_copy`, or a batch row's
+        views in :meth:`RolloutBatch.load_copy`). Only a rollout that has not started is copied."""
+        if self._started:
+            raise RuntimeError("only a rollout that has not started can be copied fresh")
+        new = object.__new__(Rollout)
+        new.__dict__.update(self.__dict__)
         new._rk_view = None
         return new
 
@@ -951,11 +958,7 @@ class RolloutBatch:
         )  # fmt: skip
         if not same or rollout._plan != self._plan:
             raise ValueError("every rollout of a RolloutBatch must share its template's mission and plan")
-        st, src = self._states, rollout._state
-        st.x[i] = src.x
-        st.acc[i] = src.acc
-        st.Fhold[i] = src.Fhold
-        self._link(i, rollout)
+        self._start_row(i, rollout, rollout._state)
         m = rollout._machine
         self._machines.legp[i], self._machines.mp[i], self._machines.Ip[i] = m.legp, m.mp, m.Ip
         act = rollout._act
@@ -971,12 +974,21 @@ class RolloutBatch:
             if len(self._refs_seen) >= 2 * self.n:
                 self._refs_seen.clear()
             self._refs_seen[id(ref)] = ref
+        self._copied_from[i] = None
+
+    def _start_row(self, i: int, rollout: Rollout, start: State) -> None:
+        """Row ``i`` holds ``rollout`` at the start state ``start``, not started; the rollout's
+        state and legs become views of the row."""
+        st = self._states
+        st.x[i] = start.x
+        st.acc[i] = start.acc
+        st.Fhold[i] = start.Fhold
+        self._link(i, rollout)
         self.k[i] = 0
         self._cont[i] = False
         self.started[i] = False
         self._rollouts[i] = rollout
         self._loaded[i] = True
-        self._copied_from[i] = None
 
     def load_copy(self, i: int, template: Rollout) -> Rollout:
         """Row ``i`` runs a fresh copy of ``template`` (a rollout as built, not started: what
@@ -984,23 +996,13 @@ class RolloutBatch:
         When the row's last rollout was a copy of the same template, the row already holds its
         machine, actuator, feed-forward and noise, and only the start state is put back (an
         episode that repeats its set-up: 2.7 us a row instead of 8.8 us for a copy and a load)."""
-        if self._copied_from[i] is not template or template.started:
+        if self._copied_from[i] is not template:
             r = template._fresh_copy()
             self.load(i, r)
             self._copied_from[i] = template
             return r
-        r = object.__new__(Rollout)
-        r.__dict__.update(template.__dict__)  # what _fresh_copy shares (only read), then the row's views
-        self._link(i, r)
-        st, src = self._states, template._state
-        st.x[i] = src.x
-        st.acc[i] = src.acc
-        st.Fhold[i] = src.Fhold
-        self.k[i] = 0
-        self._cont[i] = False
-        self.started[i] = False
-        self._rollouts[i] = r
-        self._loaded[i] = True
+        r = template._setup_copy()
+        self._start_row(i, r, template._state)
         return r
 
     def clear(self, i: int | np.ndarray) -> None:
