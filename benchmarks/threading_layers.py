@@ -38,6 +38,7 @@ import platform
 import subprocess
 import sys
 
+import numba
 import numpy as np
 
 from stewart_env.io import atomic_json
@@ -104,12 +105,10 @@ for block_us in json.loads(sys.argv[2]):
 import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 import stewart_env
-from stewart_env import gains_to_action
+from stewart_env import PAPER_GAINS, gains_to_action
 
-KP = np.array([9.623, 8.055, 7.939, 6.487, 7.755, 3.323]) * 1e5
-KD = np.array([1.745, 2.461, 5.006, 3.452, 3.264, 1.203]) * 1e4
 venv = gym.make_vec("StewartGainSchedule-v1", num_envs=64, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP)
-A = np.tile(gains_to_action(KP, KD), (64, 1))
+A = np.tile(gains_to_action(*PAPER_GAINS), (64, 1))
 batch, obs = venv.unwrapped._batch, venv.unwrapped._obs
 for steps in (0, 10):
     ts = {1: [], 2: []}
@@ -150,11 +149,10 @@ while True:
 ONE_CPU = r"""
 import json, sys, time
 import numba, numpy as np
-from stewart_env import StewartModel, missions, simulate_batch
+from stewart_env import PAPER_GAINS, StewartModel, missions, simulate_batch
 numba.set_num_threads(1)
 m = StewartModel.table1(); mis = missions.leg_step(m, 0.1)
-K = np.tile([9.623e5, 8.055e5, 7.939e5, 6.487e5, 7.755e5, 3.323e5], (16, 1))
-D = np.tile([1.745e4, 2.461e4, 5.006e4, 3.452e4, 3.264e4, 1.203e4], (16, 1))
+K, D = (np.tile(g, (16, 1)) for g in PAPER_GAINS)
 simulate_batch(m, K, D, mis, t_end=1.0)
 ts = []
 for _ in range(int(sys.argv[1])):
@@ -211,8 +209,6 @@ def main() -> None:
                 per_layer.setdefault(layer, []).append(res)
     print("the other CPU busy")
     busy = other_cpu_busy(args.rounds * 2, 6 if args.quick else 15)
-    import numba
-
     result = {
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "numba": numba.__version__, "numba_threads": 2},
         "rounds": args.rounds,
