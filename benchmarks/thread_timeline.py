@@ -120,8 +120,8 @@ def _summary(T: np.ndarray, C: np.ndarray, hz: float) -> dict:
         out["worker_block_us"] = float(np.median(dur[tid != 0]) * 1e6)
         out["worker_over_calling_thread"] = out["worker_block_us"] / out["calling_thread_block_us"]
         out["worker_blocks_per_call"] = float((tid != 0).sum(1).mean())
-    # the join's wait: in each call, each thread's time from its last block's end to the call's end
-    # (the blocks' code ends where the other thread's last block ends, then the call returns)
+    # the join's wait: in each call, each thread's time from the end of its own last block to the
+    # end of the call's last block (span: from the call's first block start to that end)
     last = np.where(tid == 0, end, -np.inf).max(1), np.where(tid != 0, end, -np.inf).max(1)
     call_end = end.max(1)
     busy = [np.where(tid == 0, end - start, 0.0).sum(1), np.where(tid != 0, end - start, 0.0).sum(1)]
