@@ -154,6 +154,12 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="one round, for a check that it runs")
     args = ap.parse_args()
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        raise SystemExit(f"benchmarks/thread_timeline.py reads x86-64's time-stamp counter; this machine is {platform.machine()}")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        raise SystemExit(f"benchmarks/thread_timeline.py compares one thread with two; numba has {numba.config.NUMBA_NUM_THREADS} here")
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
     rounds = 1 if args.quick else args.rounds
     kp, kd = PAPER_GAINS
     model = stewart_env.StewartModel.table1()
