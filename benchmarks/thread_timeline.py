@@ -26,8 +26,9 @@ The parallel loops timed here are those of ``_block.rollout_blocks`` and ``_bloc
 with a clock read around each block; the blocks' own code is the library's. For each item: the
 median block time of the calling thread and of the worker, their ratio, the same blocks on one
 thread, the part of the two threads' time inside the calls spent waiting for the other (the
-join's wait), and the wall time. A worker whose blocks run as fast as the calling thread's, and
-no wait, is what a two-thread speed-up of 2 needs.
+join's wait), and the wall time; for the episode also its time in four parts (the first step, the
+timed kernel calls, the Python between them, the Python after the last one). A worker whose
+blocks run as fast as the calling thread's, and no wait, is what a two-thread speed-up of 2 needs.
 """
 
 from __future__ import annotations
@@ -135,6 +136,22 @@ def _summary(T: np.ndarray, C: np.ndarray, hz: float) -> dict:
     return out
 
 
+def _episode_budget(C: np.ndarray, ends: np.ndarray, hz: float) -> dict:
+    """An episode's time in four parts (ms): the first step (before the first timed call: the rows
+    loaded and the start-up interval, through ``RolloutBatch.advance``), the timed kernel calls,
+    the Python between them (the mid-episode steps' own work), and the Python after the last call
+    (the last step's results, final infos, resets and merge)."""
+    C = C.astype(float)
+    e0, e1 = float(ends[0]), float(ends[1])
+    ms = 1e3 / hz
+    return {
+        "first_step_ms": (C[0, 0] - e0) * ms,
+        "kernel_calls_ms": float((C[:, 1] - C[:, 0]).sum()) * ms,
+        "python_between_calls_ms": float((C[1:, 0] - C[:-1, 1]).sum()) * ms,
+        "python_after_last_call_ms": (e1 - C[-1, 1]) * ms,
+    }
+
+
 @njit
 def _read_cycles():
     return _cycles()
@@ -194,12 +211,16 @@ def main() -> None:
         _timed_step(batch._bk, batch._all_rows, actions, int(k), out, Tenv, Cenv, c)
         return batch._all_rows, batch._flags
 
+    ends = np.zeros(2, np.uint64)  # the episode's first and last cycle
+
     def episode():
         count[0] = 0
         batch.step_actions = timed_step_actions
         try:
+            ends[0] = _read_cycles()
             for _ in range(n_ep):
                 venv.step(A)
+            ends[1] = _read_cycles()
         finally:
             del batch.step_actions
         return count[0]
@@ -234,7 +255,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 n_calls = episode()
                 wall = time.perf_counter() - t0
-                r[f"env_intervals_{th}"] = {**_summary(Tenv[:n_calls], Cenv[:n_calls], hz), "episode_ms": wall * 1e3}
+                r[f"env_intervals_{th}"] = {**_summary(Tenv[:n_calls], Cenv[:n_calls], hz), "episode_ms": wall * 1e3, **_episode_budget(Cenv[:n_calls], ends, hz)}
                 venv.reset(seed=0)
                 zero()
                 r[f"zero_step_calls_{th}"] = _summary(Tz, Cz, hz)
