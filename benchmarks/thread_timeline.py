@@ -8,16 +8,18 @@ a parallel call per control interval) with ``simulate_batch`` of the same 64 rol
 call). Timing each call as a whole says how long it took, not why: whether both threads worked the
 whole call, or one waited for the other. This times every SIMD block inside the calls with the
 CPU's cycle counter (``llvm.readcyclecounter``, converted to seconds by its rate against
-``time.perf_counter`` over 0.2 s), and records which thread ran it (``numba.get_thread_id``; 0 is the calling
-thread).
+``time.perf_counter`` over 0.2 s), and records which thread ran it (``numba.get_thread_id``; 0 is
+the calling thread).
 
 Items, in turn within each round, each on one and on two threads:
 
 - **simulate_batch**: ``simulate_batch`` of 64 rollouts, 0.1 m leg step, 1 s, the paper's gains.
   Its one parallel call runs each block from start to horizon (``_block._whole_block``).
 - **env intervals**: the 98 mid-episode steps and the last step of a vector-env episode, each a
-  call of 10 steps of every row (``_block._interval_block`` per block, after the actions are
-  mapped, before the observation), as ``RolloutBatch.step_actions`` makes them.
+  call of 10 steps of every row (``_block._interval_block`` per block: the block's actions mapped
+  into its gains, then its rows advanced; the observation after the blocks), as
+  ``RolloutBatch.step_actions`` makes them. The first step loads the rows and runs through
+  ``RolloutBatch.advance``, untimed.
 - **zero-step calls**: 300 calls of 0 steps from a compiled loop, no Python between them: the
   calls' fixed cost alone (the actions mapped, the interval's first evaluation, gather and
   write-back).
