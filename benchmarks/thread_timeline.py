@@ -123,16 +123,17 @@ def _summary(T: np.ndarray, C: np.ndarray, hz: float) -> dict:
         out["worker_block_us"] = float(np.median(dur[tid != 0]) * 1e6)
         out["worker_over_calling_thread"] = out["worker_block_us"] / out["calling_thread_block_us"]
         out["worker_blocks_per_call"] = float((tid != 0).sum(1).mean())
-    # the join's wait: in each call, each thread's time from the end of its own last block to the
-    # end of the call's last block (span: from the call's first block start to that end)
-    last = np.where(tid == 0, end, -np.inf).max(1), np.where(tid != 0, end, -np.inf).max(1)
-    call_end = end.max(1)
-    busy = [np.where(tid == 0, end - start, 0.0).sum(1), np.where(tid != 0, end - start, 0.0).sum(1)]
-    span = call_end - start.min(1)
-    if (tid != 0).any():
-        waits = [np.where(np.isfinite(l), call_end - l, 0.0) for l in last]
-        out["join_wait_share"] = float((waits[0] + waits[1]).sum() / (2.0 * span.sum()))
-        out["busy_share"] = float((busy[0] + busy[1]).sum() / (2.0 * span.sum()))
+        # the join's wait: in each call, each thread's time from the end of its own last block to
+        # the end of the call's last block (span: from the call's first block start to that end)
+        call_end = end.max(1)
+        span = (call_end - start.min(1)).sum()
+        wait = busy = 0.0
+        for mine in (tid == 0, tid != 0):
+            last = np.where(mine, end, -np.inf).max(1)
+            wait += np.where(np.isfinite(last), call_end - last, 0.0).sum()
+            busy += np.where(mine, end - start, 0.0).sum()
+        out["join_wait_share"] = float(wait / (2.0 * span))
+        out["busy_share"] = float(busy / (2.0 * span))
     if C is not None:
         out["call_us"] = float(np.median((C[:, 1] - C[:, 0]).astype(float)) / hz * 1e6)
     return out
@@ -281,10 +282,7 @@ def main() -> None:
         vals = [r[key][field] for r in per_round if field in r[key]]
         return float(np.median(vals)) if vals else None
 
-    medians = {
-        key: {f: med(key, f) for f in per_round[0][key]}
-        for key in per_round[0]
-    }
+    medians = {key: {f: med(key, f) for f in dict.fromkeys(f for r in per_round for f in r[key])} for key in per_round[0]}  # every field any round has
     result = {
         "what": "per-block timeline of the block kernel's parallel calls (see the module docstring)",
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "numba": numba.__version__, "threading_layer": numba.threading_layer(), "block_width": WB},
