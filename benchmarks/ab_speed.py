@@ -5,11 +5,15 @@ lose no speed).
 
 Two worker processes import the package from ``--base`` and ``--new`` (default: this checkout)
 and time the same items in turn, item by item, for ``--rounds`` rounds: the simulator
-(``simulate`` ideal and under the realistic preset, ``simulate_batch`` of 64, a gain-changing
-``Rollout`` in 10 ms intervals) and the envs (one StewartGainSchedule-v1 step, a step of its native
+(``simulate`` ideal and under the realistic preset, ``simulate_batch`` of 64 and of 256 rollouts
+with spread gains, a gain-changing ``Rollout`` in 10 ms intervals) and the envs (one StewartGainSchedule-v1 step, a step of its native
 vector env with 64 envs, a StewartPD-v1 episode). The machines here are shared and drift, so each
 ratio new/base is taken within a round and the figures reported are the medians over the rounds.
 Rates are calls per wall second.
+
+``--busy-cpu C --busy MS,MS`` runs the comparison beside a neighbour: a process pinned to CPU
+``C`` that spins for the first figure's milliseconds of every period of both figures' sum, as a
+shared machine's other tenants take a core from time to time (Linux: ``os.sched_setaffinity``).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ m = StewartModel.table1(); mis = missions.leg_step(m, 0.1); kp, kd = PAPER_GAINS
 real = dict(actuator={"force_limit": 4400.0, "time_constant": 0.0064}, control_period=0.001,
             sensor={"length_noise": 1e-6, "rate_noise": 1e-4, "delay": 0.001})
 K, D = np.tile(kp, (64, 1)), np.tile(kd, (64, 1))
+K256 = np.tile(kp, (256, 1)) * np.exp(np.random.default_rng(0).normal(0, 0.2, (256, 6))); D256 = np.tile(kd, (256, 1))
 act = gains_to_action(kp, kd)
 Roll = getattr(simulator, "Rollout", None)
 def rollout():
@@ -61,6 +66,7 @@ items = {
     "simulate": lambda: simulate(m, kp, kd, mis, t_end=1.0, record=False),
     "simulate_realistic": lambda: simulate(m, kp, kd, mis, t_end=1.0, record=False, **real),
     "simulate_batch_64": lambda: simulate_batch(m, K, D, mis, t_end=1.0),
+    "simulate_batch_256": lambda: simulate_batch(m, K256, D256, mis, t_end=1.0),
     "rollout_10ms": rollout,
     "schedule_env_step": None,
     "schedule_vector_step_64": None,
@@ -91,6 +97,30 @@ for line in sys.stdin:
     print(json.dumps(n / (time.perf_counter() - t0)), flush=True)
 """
 
+_NEIGHBOUR = r"""
+import os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+busy, period = float(sys.argv[2]) / 1e3, (float(sys.argv[2]) + float(sys.argv[3])) / 1e3
+while True:
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < busy:
+        pass
+    time.sleep(max(0.0, period - (time.perf_counter() - t0)))
+"""
+
+
+def _neighbour(cpu: int, busy: str) -> subprocess.Popen:
+    """The busy neighbour of ``--busy-cpu`` / ``--busy`` (killed by the caller)."""
+    try:
+        on, off = (float(x) for x in busy.split(","))
+    except ValueError:
+        raise SystemExit(f"--busy must be two numbers of milliseconds, busy,idle (e.g. 2,8), got {busy!r}") from None
+    if on <= 0 or off < 0:
+        raise SystemExit(f"--busy needs busy > 0 and idle >= 0 ms, got {busy!r}")
+    if not hasattr(os, "sched_setaffinity") or cpu not in os.sched_getaffinity(0):
+        raise SystemExit(f"--busy-cpu {cpu}: not a CPU this process may run on (Linux only)")
+    return subprocess.Popen([sys.executable, "-c", _NEIGHBOUR, str(cpu), str(on), str(off)])
+
 
 def _start(tree: str) -> tuple[subprocess.Popen, list[str]]:
     env = dict(os.environ, PYTHONPATH=tree)
@@ -111,7 +141,22 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "ab_speed.json"))
+    ap.add_argument("--busy-cpu", type=int, help="run beside a busy neighbour pinned to this CPU (with --busy)")
+    ap.add_argument("--busy", default="2,8", help="the neighbour's milliseconds busy,idle of each period (default 2,8)")
     args = ap.parse_args()
+    if args.rounds < 1 or args.seconds <= 0:
+        raise SystemExit(f"--rounds must be >= 1 and --seconds > 0, got {args.rounds} and {args.seconds}")
+    neighbour = _neighbour(args.busy_cpu, args.busy) if args.busy_cpu is not None else None
+    try:
+        rounds = _compare(args)
+    finally:
+        if neighbour is not None:
+            neighbour.kill()
+            neighbour.wait()
+    _report(args, rounds)
+
+
+def _compare(args: argparse.Namespace) -> list[dict]:
     base, names = _start(args.base)
     new, names_new = _start(args.new)
     if names != names_new:
@@ -128,6 +173,11 @@ def main() -> None:
     for p in (base, new):
         p.stdin.close()
         p.wait()
+    return rounds
+
+
+def _report(args: argparse.Namespace, rounds: list[dict]) -> None:
+    names = list(rounds[0])
 
     def median(xs):
         xs = sorted(xs)
@@ -142,6 +192,7 @@ def main() -> None:
     out = {
         "base": os.path.abspath(args.base), "new": os.path.abspath(args.new), "rounds": args.rounds, "seconds": args.seconds,
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "busy_neighbour": None if args.busy_cpu is None else {"cpu": args.busy_cpu, "busy_idle_ms": args.busy},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "summary": summary, "per_round": rounds,
     }  # fmt: skip
     atomic_json(args.out, out)

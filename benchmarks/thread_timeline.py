@@ -25,8 +25,9 @@ Items, in turn within each round, each on one and on two threads:
   write-back).
 
 The parallel loops timed here are those of ``_block.rollout_blocks`` and ``_block.advance_blocks``
-with a clock read around each block; the blocks' own code is the library's. For each item: the
-median block time of the calling thread and of the worker, their ratio, the same blocks on one
+(each thread takes the next block not yet taken, one at a time) with a clock read around each
+block; the blocks' own code is the library's. For each item: the median block time of the calling
+thread and of the worker, their ratio, the blocks the worker ran a call, the same blocks on one
 thread, the part of the two threads' time inside the calls spent waiting for the other (the
 join's wait), and the wall time; for the episode also its time in four parts (the first step, the
 timed kernel calls, the Python between them, the Python after the last one). A worker whose
@@ -68,28 +69,50 @@ def _cycles(typingctx):
     return types.uint64(), codegen
 
 
-@njit(parallel=True)
-def _timed_rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics, T, c):
-    """``_block.rollout_blocks``, block ``b``'s thread, start and end cycle into ``T[c, b]``."""
+@njit
+def _timed_whole_blocks(taken, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics, T, c):
+    """``_block._whole_blocks``: block ``b``'s thread, start and end cycle into ``T[c, b]``."""
     n_blocks = (kp.shape[0] + WB - 1) // WB
-    for b in prange(n_blocks):
+    b = _block._take_next(taken)
+    while b < n_blocks:
         t0 = _cycles()
         _block._whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics)
         T[c, b, 0] = numba.get_thread_id()
         T[c, b, 1] = t0
         T[c, b, 2] = _cycles()
+        b = _block._take_next(taken)
 
 
 @njit(parallel=True)
-def _timed_blocks(live, st, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap, T, c):
-    """``_block.advance_blocks``, timed as :func:`_timed_rollout_blocks`."""
+def _timed_rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics, T, c):
+    """``_block.rollout_blocks``, its blocks timed (:func:`_timed_whole_blocks`)."""
+    n_blocks = (kp.shape[0] + WB - 1) // WB
+    taken = np.zeros(1, np.int64)
+    for _ in prange(n_blocks):
+        _timed_whole_blocks(taken, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics, T, c)
+
+
+@njit
+def _timed_interval_blocks(taken, live, st, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap, T, c):
+    """``_block._interval_blocks``, timed as :func:`_timed_whole_blocks`."""
     n_blocks = (live.shape[0] + WB - 1) // WB
-    for b in prange(n_blocks):
+    b = _block._take_next(taken)
+    while b < n_blocks:
         t0 = _cycles()
         _block._interval_block(b * WB, live, st, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap)
         T[c, b, 0] = numba.get_thread_id()
         T[c, b, 1] = t0
         T[c, b, 2] = _cycles()
+        b = _block._take_next(taken)
+
+
+@njit(parallel=True)
+def _timed_blocks(live, st, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap, T, c):
+    """``_block.advance_blocks``, its blocks timed (:func:`_timed_interval_blocks`)."""
+    n_blocks = (live.shape[0] + WB - 1) // WB
+    taken = np.zeros(1, np.int64)
+    for _ in prange(n_blocks):
+        _timed_interval_blocks(taken, live, st, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap, T, c)
 
 
 @njit

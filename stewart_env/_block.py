@@ -24,7 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from ._fast import Legs
 from ._jit import block_width
@@ -756,14 +758,46 @@ def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centre
         _finalize(states.acc[j], states.Lh[j], states.Ch[j], n_steps, plan.dt, ref.A, plan.band, centres[n * np.int64(centres.shape[0] > 1)], metrics[n])
 
 
+@intrinsic
+def _take_next(typingctx, taken):
+    """``taken[0] += 1`` in one atomic instruction (an int64 array); returns the value before: the
+    index of the block the calling thread takes. Each index is returned to one thread only."""
+
+    def codegen(context, builder, signature, args):
+        arr_t = signature.args[0]
+        arr = context.make_array(arr_t)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, arr_t, arr, [context.get_constant(types.intp, 0)])
+        return builder.atomic_rmw("add", ptr, context.get_constant(types.int64, 1), "monotonic")
+
+    return types.int64(taken), codegen
+
+
+@njit(cache=True)
+def _whole_blocks(taken, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics):
+    """The blocks of :func:`rollout_blocks` that this thread takes, one at a time
+    (:func:`_take_next`), until none is left."""
+    n_blocks = (kp.shape[0] + WB - 1) // WB
+    b = _take_next(taken)
+    while b < n_blocks:
+        _whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics)
+        b = _take_next(taken)
+
+
 @njit(cache=True, parallel=True)
 def rollout_blocks(x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics):
     """Whole rollouts, one per row of ``kp``, ``kd`` (N, 6), ``WB`` at a time, the blocks in
     parallel threads: the arguments of :func:`stewart_env._kernel._rollout_batch`, with the
-    actuators ``acts`` always an :class:`~stewart_env._fast.ActuatorParams` of arrays."""
+    actuators ``acts`` always an :class:`~stewart_env._fast.ActuatorParams` of arrays.
+
+    The threads take the blocks one at a time, each the next one not yet taken, so that a thread
+    that runs slower (a busy core of a shared machine) takes fewer: numba's own schedule splits
+    the blocks into equal shares up front (dynamic only under TBB, with a chunk size that cannot
+    be set from cached code). Each thread's first iteration of the loop takes blocks until none
+    is left; its other iterations find none. A block's numbers do not depend on its thread."""
     n_blocks = (kp.shape[0] + WB - 1) // WB
-    for b in prange(n_blocks):
-        _whole_block(b * WB, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics)
+    taken = np.zeros(1, np.int64)
+    for _ in prange(n_blocks):
+        _whole_blocks(taken, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centres, recs, metrics)
 
 
 @njit(cache=True)
@@ -776,16 +810,29 @@ def _interval_block(j0, active, states, legs, span, gains, FffN, ref, machines, 
     advance_block(work_array(), rows, np.int64(0), states, legs, span, gains, FffN, ref, machines, plan, acts, noises, _no_recordings())
 
 
+@njit(cache=True)
+def _interval_blocks(taken, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap):
+    """The blocks of :func:`advance_blocks` that this thread takes, one at a time
+    (:func:`_take_next`), until none is left."""
+    n_blocks = (active.shape[0] + WB - 1) // WB
+    b = _take_next(taken)
+    while b < n_blocks:
+        _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap)
+        b = _take_next(taken)
+
+
 @njit(cache=True, parallel=True)
 def advance_blocks(active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap):
     """:func:`stewart_env._kernel._advance_many` block by block: the rollouts ``active`` of a
     batch (one interval each, ``span = (K0, K1, CONT)``, gains ``(KP, KD)``, not recording),
-    ``WB`` at a time, the blocks in parallel threads. ``amap = (actions, c0, box_span, flags)``:
-    with actions (N, 12; none: 0 rows), each block maps its rollouts' actions into their gains
-    and flags first (:func:`_map_rows`), in its own thread."""
+    ``WB`` at a time, the blocks in parallel threads, taken one at a time as in
+    :func:`rollout_blocks`. ``amap = (actions, c0, box_span, flags)``: with actions (N, 12; none:
+    0 rows), each block maps its rollouts' actions into their gains and flags first
+    (:func:`_map_rows`), in its own thread."""
     n_blocks = (active.shape[0] + WB - 1) // WB
-    for b in prange(n_blocks):
-        _interval_block(b * WB, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap)
+    taken = np.zeros(1, np.int64)
+    for _ in prange(n_blocks):
+        _interval_blocks(taken, active, states, legs, span, gains, FffN, ref, machines, plan, acts, noises, amap)
 
 
 @njit(cache=True)

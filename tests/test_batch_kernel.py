@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
+from numba import njit, prange
 
 from stewart_env import PAPER_GAINS, Rollout, RolloutBatch, missions, simulate, simulate_batch
-from stewart_env._block import WB
+from stewart_env._block import WB, _take_next
 from stewart_env.actuators import Actuator
 
 
@@ -112,6 +114,59 @@ def test_any_batch_size(table1, n):
     batch = simulate_batch(table1, kp, kd, mis, t_end=0.2)
     for i in (0, n // 2, n - 1):
         _same(simulate(table1, kp[i], kd[i], mis, t_end=0.2, record=False), batch[i], f"n={n}, rollout {i}")
+
+
+@njit(parallel=True)
+def _take_all(taken, owner, hits):
+    """Every thread takes indices with ``_block._take_next`` until ``hits.shape[0]``; each index
+    taken counts one hit and records its thread."""
+    n = hits.shape[0]
+    for _ in prange(n):
+        b = _take_next(taken)
+        while b < n:
+            hits[b] += 1
+            owner[b] = numba.get_thread_id()
+            b = _take_next(taken)
+
+
+def test_each_block_is_taken_by_one_thread():
+    """The batch kernels hand out their blocks with an atomic counter (``_block._take_next``): over
+    200,000 takes by every thread, each index is taken exactly once (a plain read-add-write would
+    hand some index to two threads, or skip none and count one twice)."""
+    threads = numba.get_num_threads()
+    n = 200_000
+    taken, owner, hits = np.zeros(1, np.int64), np.full(n, -1, np.int64), np.zeros(n, np.int64)
+    _take_all(taken, owner, hits)
+    assert hits.min() == 1 and hits.max() == 1, f"indices taken twice: {np.flatnonzero(hits != 1)[:10]}"
+    assert taken[0] >= n
+    if threads > 1:
+        assert (owner != 0).any(), "the workers took no index"
+
+
+def test_the_batch_does_not_depend_on_the_threads(table1):
+    """A block's numbers are its own whichever thread takes it: ``simulate_batch`` and a
+    ``RolloutBatch`` give the same bits on one thread as on all of them."""
+    n = 3 * WB + 3
+    kp, kd = _gains(np.random.default_rng(11), n)
+    mis = missions.leg_step(table1, 0.05)
+    old = numba.get_num_threads()
+    out = []
+    try:
+        for th in (1, old):
+            numba.set_num_threads(th)
+            runs = simulate_batch(table1, kp, kd, mis, t_end=0.15)
+            b = RolloutBatch(n, Rollout(table1, mis, t_end=0.15))
+            for i in range(n):
+                b.load(i, Rollout(table1, mis, t_end=0.15))
+            for _ in range(5):
+                b.advance(10, kp, kd)
+            out.append((runs, b.legs.L.copy(), b.progress()[3]))
+    finally:
+        numba.set_num_threads(old)
+    (r1, L1, iae1), (r2, L2, iae2) = out
+    for i in range(n):
+        _same(r1[i], r2[i], f"rollout {i}")
+    assert np.array_equal(L1, L2) and np.array_equal(iae1, iae2)
 
 
 @pytest.mark.parametrize("kw", [{}, {"actuator": {"force_limit": 4400.0, "time_constant": 0.0064}, "control_period": 1e-3, "sensor": SENSOR}])
