@@ -762,6 +762,8 @@ def _whole_block(n0, x0, FffN, kp, kd, ref, machines, plan, acts, noises, centre
 def _take_next(typingctx, taken):
     """``taken[0] += 1`` in one atomic instruction (an int64 array); returns the value before: the
     index of the block the calling thread takes. Each index is returned to one thread only."""
+    if not (isinstance(taken, types.Array) and taken.dtype == types.int64 and taken.ndim == 1):
+        return None  # a typing error: the counter must be a 1-d int64 array
 
     def codegen(context, builder, signature, args):
         arr_t = signature.args[0]
