@@ -142,10 +142,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "ab_speed.json"))
     ap.add_argument("--busy-cpu", type=int, help="run beside a busy neighbour pinned to this CPU (with --busy)")
-    ap.add_argument("--busy", default="2,8", help="the neighbour's milliseconds busy,idle of each period (default 2,8)")
+    ap.add_argument("--busy", help="with --busy-cpu: the neighbour's milliseconds busy,idle of each period (default 2,8)")
     args = ap.parse_args()
     if args.rounds < 1 or args.seconds <= 0:
         raise SystemExit(f"--rounds must be >= 1 and --seconds > 0, got {args.rounds} and {args.seconds}")
+    if args.busy is not None and args.busy_cpu is None:
+        raise SystemExit("--busy needs --busy-cpu (the CPU the neighbour runs on)")
+    if args.busy_cpu is not None and args.busy is None:
+        args.busy = "2,8"
     neighbour = _neighbour(args.busy_cpu, args.busy) if args.busy_cpu is not None else None
     try:
         rounds = _compare(args)
