@@ -141,7 +141,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "ab_speed.json"))
-    ap.add_argument("--busy-cpu", type=int, help="run beside a busy neighbour pinned to this CPU (with --busy)")
+    ap.add_argument("--busy-cpu", type=int, help="run beside a busy neighbour pinned to this CPU (its duty cycle: --busy)")
     ap.add_argument("--busy", help="with --busy-cpu: the neighbour's milliseconds busy,idle of each period (default 2,8)")
     args = ap.parse_args()
     if args.rounds < 1 or args.seconds <= 0:
