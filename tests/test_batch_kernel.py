@@ -22,6 +22,7 @@ from numba import njit, prange
 from stewart_env import PAPER_GAINS, Rollout, RolloutBatch, missions, simulate, simulate_batch
 from stewart_env._block import WB, _take_next
 from stewart_env.actuators import Actuator
+from same import assert_same
 
 
 def _same(a, b, what: str) -> None:
@@ -234,7 +235,7 @@ def test_vector_envs_of_more_than_a_block_equal_sync(env_id, extra, monkeypatch)
     """The native vector envs with ``WB + 2`` slots, so that their rollouts run in blocks (the
     gain-schedule env with a machine drawn per slot; StewartPD-v1 batches the slots of one
     machine), with per-slot payloads and the realistic actuator and sensor: SyncVectorEnv's
-    numbers to the last digit, over episodes and resets."""
+    numbers and infos to the last digit, over episodes and resets."""
     import gymnasium as gym
 
     import stewart_env  # noqa: F401
@@ -252,9 +253,7 @@ def test_vector_envs_of_more_than_a_block_equal_sync(env_id, extra, monkeypatch)
     np.testing.assert_array_equal(vec.reset(seed=9)[0], sync.reset(seed=9)[0])
     for _ in range(25):
         act = rng.uniform(-1.0, 1.0, (n, 12)).astype(np.float32)
-        rv, rs = vec.step(act), sync.step(act)
-        for k in range(4):
-            np.testing.assert_array_equal(rv[k], rs[k])
+        assert_same(vec.step(act), sync.step(act))  # observations, rewards, ends and infos
     if env_id == "StewartGainSchedule-v1":  # its intervals, advanced by one compiled call each
         calls += ["advance_blocks"] * vec.unwrapped._batch.kernel_runs["blocks"]
     assert calls  # the blocks ran

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 import stewart_env
 from stewart_env import PAPER_GAINS, StewartGainScheduleEnv, StewartPDEnv, action_to_gains, gains_to_action
+from same import assert_same
 
 PAPER_ACTION = gains_to_action(*PAPER_GAINS)
 
@@ -219,19 +220,6 @@ def test_fuzz_observations_and_rewards_are_finite(action, payload, amplitude, di
             break
 
 
-def _same(a, b):
-    if isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for k in a:
-            _same(a[k], b[k])
-    elif isinstance(a, np.ndarray) and a.dtype == object:
-        assert len(a) == len(b)
-        for x, y in zip(a, b):
-            _same(x, y) if isinstance(x, (dict, np.ndarray)) else (x == y or pytest.fail(f"{x!r} != {y!r}"))
-    else:
-        np.testing.assert_array_equal(a, b)
-
-
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_vector_entry_point_equals_sync(mode):
     n = 8
@@ -242,14 +230,14 @@ def test_vector_entry_point_equals_sync(mode):
     ov, iv = vec.reset(seed=11)
     os_, is_ = sync.reset(seed=11)
     np.testing.assert_array_equal(ov, os_)
-    _same(iv, is_)
+    assert_same(iv, is_)
     rng = np.random.default_rng(2)
     for _ in range(3):
         act = rng.uniform(-1.1, 1.1, (n, 12)).astype(np.float32)
         out_v, out_s = vec.step(act), sync.step(act)
         for x, y in zip(out_v[:4], out_s[:4]):
             np.testing.assert_array_equal(x, y)
-        _same(out_v[4], out_s[4])
+        assert_same(out_v[4], out_s[4])
     vec.close()
     sync.close()
 
@@ -360,12 +348,9 @@ def test_schedule_vector_entry_point_equals_sync(mode, kw):
         rv, rs = vec.step(act), sync.step(act)
         for k in range(4):
             np.testing.assert_array_equal(rv[k], rs[k])
-        iv, is_ = rv[4], rs[4]
-        src_v, src_s = (iv.get("final_info", iv), is_.get("final_info", is_))
-        if "cost" in src_s:
-            np.testing.assert_array_equal(src_v["cost"], src_s["cost"])
-            np.testing.assert_array_equal(src_v["_cost"], src_s["_cost"])
-            costs += int(src_s["_cost"].sum())
+        assert_same(rv[4], rs[4])  # every info: keys in order, masks, dtypes, values, the final observations
+        src = rs[4].get("final_info", rs[4])
+        costs += int(src["_cost"].sum()) if "cost" in src else 0
     assert costs >= n  # every slot finished at least one episode
 
 
