@@ -21,12 +21,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 
 from stewart_env.io import atomic_json
+
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 
 _WORKER = r"""
 import sys, time, json
@@ -195,7 +196,7 @@ def _report(args: argparse.Namespace, rounds: list[dict]) -> None:
         print(f"{name:26s} {v['base']:12.1f} {v['new']:12.1f} {v['ratio']:9.3f}")
     out = {
         "base": os.path.abspath(args.base), "new": os.path.abspath(args.new), "rounds": args.rounds, "seconds": args.seconds,
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "machine": machine(),
         "busy_neighbour": None if args.busy_cpu is None else {"cpu": args.busy_cpu, "busy_idle_ms": args.busy},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "summary": summary, "per_round": rounds,
     }  # fmt: skip

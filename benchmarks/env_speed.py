@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
 import gymnasium as gym
@@ -29,6 +28,8 @@ from gymnasium.vector import AutoresetMode
 import stewart_env  # noqa: F401
 from stewart_env import PAPER_GAINS, StewartModel, gains_to_action, missions, simulate, simulate_batch
 from stewart_env.io import atomic_json
+
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 
 
 def rate(fn, seconds: float) -> tuple[float, int]:
@@ -91,7 +92,7 @@ def main() -> None:
         rates["pd_vector_env_fraction_of_simulate_batch"] = rates["pd_vector_env"] / rates["simulate_batch"]
         rounds.append(rates)
     med = {k: float(np.median([r[k] for r in rounds])) for k in rounds[0]}
-    res: dict = {"machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()}, "num_envs": N, "rounds": args.rounds, "seconds_per_item": dur}
+    res: dict = {"machine": machine(), "num_envs": N, "rounds": args.rounds, "seconds_per_item": dur}
     res["simulate_sim_s_per_wall_s"] = med["simulate"]
     res["simulate_batch_sim_s_per_wall_s"] = med["simulate_batch"]
     for name in ("schedule_env", "schedule_env_unwrapped"):

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -51,6 +50,8 @@ except ImportError:  # pragma: no cover - depends on the extra
 import stewart_env  # noqa: F401
 from stewart_env import StewartModel, _block, _kernel, gains_to_action, missions, simulate, simulate_batch
 from stewart_env.io import atomic_json
+
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 from stewart_env.mujoco_model import MujocoStewart, mjcf
 from stewart_env.simulator import STARTUP_SPAN, STARTUP_SUBSTEPS
 
@@ -247,10 +248,7 @@ def main() -> None:
 
     res = {
         "task": "0.1 m leg step, 1 s, paper gains",
-        "machine": {
-            "cpu_count": os.cpu_count(), "platform": platform.platform(), "mujoco": mujoco.__version__, "numba": numba.__version__,
-            "numba_threads": numba.get_num_threads(), "block_width": _block.WB,
-        },
+        "machine": machine(mujoco=mujoco.__version__, numba=numba.__version__, numba_threads=numba.get_num_threads(), block_width=_block.WB),
         "rounds": args.rounds, "batch": nbatch, "vector_envs": nvec,
         "mujoco_rk4_1ms_sim_s_per_wall_s_1thread": med["mujoco_ideal_1thread"],
         "mujoco_rk4_1ms_sim_s_per_wall_s_2threads": med["mujoco_ideal_2threads"],

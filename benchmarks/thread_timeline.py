@@ -54,6 +54,8 @@ from stewart_env import PAPER_GAINS, _block, gains_to_action, missions, simulate
 from stewart_env._kernel import _observe_many, finish_interval, prepare_interval
 from stewart_env.io import atomic_json
 
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
+
 WB = _block.WB
 N_ENVS = 64
 
@@ -308,7 +310,7 @@ def main() -> None:
     medians = {key: {f: med(key, f) for f in dict.fromkeys(f for r in per_round for f in r[key])} for key in per_round[0]}  # every field any round has
     result = {
         "what": "per-block timeline of the block kernel's parallel calls (see the module docstring)",
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "numba": numba.__version__, "threading_layer": numba.threading_layer(), "block_width": WB},
+        "machine": machine(numba=numba.__version__, threading_layer=numba.threading_layer(), block_width=WB),
         "envs": N_ENVS, "rounds": rounds, "cycles_per_s": hz, "medians": medians, "per_round": per_round,
     }  # fmt: skip
     atomic_json(args.out, result)

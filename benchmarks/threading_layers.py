@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 
@@ -42,6 +41,8 @@ import numba
 import numpy as np
 
 from stewart_env.io import atomic_json
+
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 
 LAYERS = ("tbb", "omp", "workqueue")
 BLOCK_US = (8.0, 85.0)
@@ -210,7 +211,7 @@ def main() -> None:
     print("the other CPU busy")
     busy = other_cpu_busy(args.rounds * 2, 6 if args.quick else 15)
     result = {
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "numba": numba.__version__, "numba_threads": 2},
+        "machine": machine(numba=numba.__version__, numba_threads=2),
         "rounds": args.rounds,
         "calls_per_case": calls,
         "units": "us per call: the median over a run's calls, then the median over the rounds",
