@@ -31,6 +31,7 @@ paper GA's workload (3000 rollouts in batches of 100), also in the checkout ``--
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -176,7 +177,15 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--compare-tree", help="a checkout whose GA workload is timed side by side (subprocess)")
     ap.add_argument("--figure", help="write the scaling figure (PNG) here, e.g. docs/figures/simulator_scaling.png")
+    ap.add_argument("--figure-of", metavar="JSON", help="only draw --figure from this earlier run's JSON (nothing is timed)")
     args = ap.parse_args()
+    if args.figure_of:
+        if not args.figure:
+            ap.error("--figure-of needs --figure (where to write the figure)")
+        with open(args.figure_of) as f:
+            scaling_figure(json.load(f), args.figure)
+        print(f"wrote {args.figure} from {args.figure_of}")
+        return
     model = StewartModel.table1()
     mission = missions.leg_step(model, 0.1)
     T = 1.0
@@ -321,8 +330,10 @@ def scaling_figure(res: dict, path: str) -> None:
     ax.set_yscale("log")
     ax.set_xlabel("rollouts in the batch")
     ax.set_ylabel("simulated s per wall s (2 cores)")
-    ax.set_title("0.1 m leg step, 1 s, RK4 1 ms")
-    ax.legend(fontsize=7, loc="lower right")
+    mach = res["machine"]
+    cpu = f"{mach['llvm_cpu']}, {mach['widest_vectors']}" if "llvm_cpu" in mach else f"blocks of {wb}"
+    ax.set_title(f"0.1 m leg step, 1 s, RK4 1 ms ({cpu})")
+    ax.legend(fontsize=7, loc="center right")
     ax.grid(True, which="both", lw=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
