@@ -51,10 +51,10 @@ except ImportError:  # pragma: no cover - depends on the extra
 import stewart_env  # noqa: F401
 from stewart_env import StewartModel, _block, _kernel, gains_to_action, missions, simulate, simulate_batch
 from stewart_env.io import atomic_json
-
-from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 from stewart_env.mujoco_model import MujocoStewart, mjcf
 from stewart_env.simulator import STARTUP_SPAN, STARTUP_SUBSTEPS
+
+from _machine import machine  # benchmarks/_machine.py (this script's folder is on sys.path)
 
 KP = np.array([9.623, 8.055, 7.939, 6.487, 7.755, 3.323]) * 1e5
 KD = np.array([1.745, 2.461, 5.006, 3.452, 3.264, 1.203]) * 1e4
