@@ -242,6 +242,34 @@ def test_vector_entry_point_equals_sync(mode):
     sync.close()
 
 
+@pytest.mark.parametrize("kw", [
+    dict(distribution="train"),  # every slot its own mission, no machine draw: the case that grouped by masses only
+    dict(distribution="train", randomise={"force_limit": (3000.0, 4400.0)}),
+    dict(distribution="train", randomise={"platform_mass_scale": (0.8, 1.2)}),
+    dict(randomise={"leg_mass_scale": (0.9, 1.1)}, payload_range=(0.0, 100.0)),
+    dict(payload_range=(0.0, 100.0)),
+], ids=["train", "train-force", "train-mass", "mass", "payload"])
+def test_vector_env_groups_slots_by_their_whole_setup(kw):
+    """A slot's drawn mission and gravity compensation, its payload and its machine draw all
+    decide its rollout: the vector env returns exactly what SyncVectorEnv does, slot by slot."""
+    n = 6
+    kw = dict(preset="realistic", horizon=0.3, **kw)
+    vec = stewart_env.StewartPDVectorEnv(num_envs=n, **kw)  # the class itself (gym.make_vec falls back to sync with a distribution)
+    sync = gym.make_vec("StewartPD-v1", num_envs=n, vectorization_mode="sync", **kw)
+    ov, iv = vec.reset(seed=5)
+    os_, is_ = sync.reset(seed=5)
+    np.testing.assert_array_equal(ov, os_)
+    act = np.tile(PAPER_ACTION, (n, 1))
+    out_v, out_s = vec.step(act), sync.step(act)
+    for x, y in zip(out_v[:4], out_s[:4]):
+        np.testing.assert_array_equal(x, y)
+    assert_same(out_v[4], out_s[4])
+    if "distribution" in kw:  # the slots drew different tasks, so the check above had something to tell apart
+        assert len({tuple(o) for o in ov}) > 1
+    vec.close()
+    sync.close()
+
+
 def test_rendering_and_animation(tmp_path):
     env = gym.make("StewartPD-v1", render_mode="rgb_array")
     assert env.metadata["render_fps"] > 0

@@ -21,8 +21,9 @@ ENV_IDS = ("StewartPD-v1", "StewartGainSchedule-v1", "StewartPD-v0", "StewartGai
 
 def _sync_fallback(cls, env_cls, num_envs: int = 1, **kwargs):
     """The native vector env ``cls``, or, for a training ``distribution`` (whose slots each draw
-    their own mission, which the native batch does not share), a ``SyncVectorEnv`` of
-    ``env_cls``: the same numbers, one simulation per slot."""
+    their own mission, so that no two slots share a batch), a ``SyncVectorEnv`` of ``env_cls``:
+    the same numbers, one simulation per slot. The native classes built directly are right with
+    a distribution too (each slot's drawn task is part of its batch group; tested)."""
     if kwargs.get("distribution") is None:
         return cls(num_envs=num_envs, **kwargs)
     from gymnasium.vector import SyncVectorEnv

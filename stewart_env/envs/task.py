@@ -433,6 +433,7 @@ class TaskConfig:
                     cache.clear()
                 try:
                     cache[key] = TaskConfig.build(**{**base, **drawn})
+                    object.__setattr__(cache[key], "_draw_key", key)
                 except ValueError:  # a draw this machine cannot do (a leg-step target no pose reaches): draw again
                     cache[key] = None
             if cache[key] is not None:
@@ -440,6 +441,15 @@ class TaskConfig:
         # no reachable draw in MAX_DRAWS (a machine near a singularity): the nominal step, which
         # construction checked
         return self._nominal
+
+    @property
+    def draw_key(self) -> str:
+        """What this episode task was drawn as: the JSON of :meth:`draw`'s draw, or ``""`` for a
+        config not drawn from a ``distribution`` (the nominal fallback included). Two configs
+        built from the same arguments simulate the same set-up (mission, horizon, gravity
+        compensation, options) exactly when their keys are equal; the payload, the randomised
+        machine and the noise seed are the episode's."""
+        return self.__dict__.get("_draw_key", "")
 
     def sample_episode(self, rng: np.random.Generator) -> tuple[Episode, int]:
         """An episode drawn from ``rng``: the payload, then the randomised values in the order of

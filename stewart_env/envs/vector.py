@@ -174,13 +174,15 @@ class StewartPDVectorEnv(VectorEnv):
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def _simulate(self, stepping: list[int], decoded: dict) -> dict:
-        """Every stepping slot's rollout: one ``simulate_batch`` per machine (slots that differ
-        only in payload, actuator or noise seed share one; randomised masses do not)."""
+        """Every stepping slot's rollout: one ``simulate_batch`` per set-up. Slots that differ only
+        in payload, actuator or noise seed share one; a slot's drawn task (mission, gravity
+        compensation, with ``distribution``) and its randomised masses are part of its set-up."""
         groups: dict = {}
         for i in stepping:
-            d = self.envs[i].episode.domain
-            key = tuple((k, d[k]) for k in ("platform_mass_scale", "platform_inertia_scale", "leg_mass_scale") if k in d)
-            groups.setdefault(key, []).append(i)
+            env = self.envs[i]
+            d = env.episode.domain
+            masses = tuple((k, d[k]) for k in ("platform_mass_scale", "platform_inertia_scale", "leg_mass_scale") if k in d)
+            groups.setdefault((env.task.draw_key, masses), []).append(i)
         out = {}
         for idx in groups.values():
             e0 = self.envs[idx[0]]
