@@ -14,6 +14,7 @@ from stewart_env.gains import action_to_gains
 from stewart_env.io import atomic_json, atomic_write, json_safe
 
 from .evaluator import Evaluator
+from .versions import library_versions
 
 __all__ = ["TuneResult", "RunState", "Tuner", "TunerError", "ANYTIME_BUDGETS", "atomic_write", "atomic_json"]
 
@@ -48,6 +49,8 @@ class TuneResult:
     #: what the run delivers, as plain data: fixed gains or a policy (:mod:`agents.policy`);
     #: None: derived from the fields above by :func:`agents.policy.artifact_of`
     artifact: dict | None = None
+    #: the versions of the libraries its numbers depend on (:func:`agents.versions.library_versions`)
+    versions: dict = field(default_factory=library_versions)
 
     def to_json(self) -> dict:
         from .policy import artifact_of

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.versions import version_differences
 from stewart_env.io import json_safe
 
 from . import stats
@@ -79,14 +80,16 @@ class BoardEntry(_Record):
 @dataclass(frozen=True, eq=False)
 class Board(_Record):
     """The leaderboard as one typed result (``leaderboard.json`` is its :meth:`to_dict`): the
-    fixed-target ERT, the profile, the machine, the package versions, the held-out missions with
-    their reference costs, the ranked :class:`BoardEntry` s, the probability of improvement of the
-    top entry over each other, every (run, mission) score and the protocol."""
+    fixed-target ERT, the profile, the machine, the package versions (and how the versions its
+    runs recorded differ from them), the held-out missions with their reference costs, the ranked
+    :class:`BoardEntry` s, the probability of improvement of the top entry over each other, every
+    (run, mission) score and the protocol."""
 
     fixed_target: dict
     profile: dict
     machine: dict
     versions: dict
+    run_versions: dict
     missions: list
     entries: list
     probability_of_improvement: dict
@@ -95,10 +98,14 @@ class Board(_Record):
 
 
 def _versions() -> dict:
+    """The versions the board is built with: :func:`agents.versions.library_versions`, the
+    platform, MuJoCo and Ray."""
     import importlib.metadata as md
 
-    v = {"python": platform.python_version(), "platform": platform.platform()}
-    for p in ("stewart-gym", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch", "cma", "mujoco", "ray"):
+    from agents.versions import library_versions
+
+    v = {**library_versions(), "platform": platform.platform()}
+    for p in ("mujoco", "ray"):
         try:
             v[p] = md.version(p)
         except md.PackageNotFoundError:
@@ -278,7 +285,9 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         "fixed_target": fixed_target,
         "profile": asdict(profile),
         "machine": {"name": mach.name, "file": mach.path, "parameters": dict(mach.summary())},
-        "versions": _versions(),
+        "versions": (now := _versions()),
+        # the runs were made with these versions, or say which were not
+        "run_versions": version_differences(now, {f"{a}/seed-{r['seed']}": r["result"].get("versions") for a, rs in runs.items() for r in rs}),
         "missions": [{"name": n, "group": g, "env_kwargs": kw, "reference_cost": float(ref[j])} for j, (n, g, kw) in enumerate(suite)],
         "entries": entries,
         "probability_of_improvement": {"top": top, "vs": poi},

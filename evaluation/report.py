@@ -103,7 +103,23 @@ def leaderboard_markdown(board: dict) -> str:
     v = board["versions"]
     lines += ["", "Figures: `figures/`. Everything (per-seed scores, the profile, package versions): `leaderboard.json`, `leaderboard.csv`.",
               "", "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val) + "."]
+    lines += run_versions_lines(board.get("run_versions"))
     return "\n".join(lines) + "\n"
+
+
+def run_versions_lines(rv: dict | None) -> list[str]:
+    """What the report says of runs made with other library versions than the board's (none
+    when every run recorded the board's versions)."""
+    if not rv:
+        return []
+    out = []
+    for lib, d in rv.get("differ", {}).items():
+        runs = "; ".join(f"{ver} in {len(names)} run(s) ({', '.join(names[:3])}{', ...' if len(names) > 3 else ''})" for ver, names in d["runs"].items())
+        out.append(f"**Runs made with another {lib}** than this board's {d['now']}: {runs}; their numbers may not reproduce here.")
+    if rv.get("not_recorded"):
+        n = rv["not_recorded"]
+        out.append(f"{len(n)} run(s) recorded no library versions (made before runs recorded them): {', '.join(n[:3])}{', ...' if len(n) > 3 else ''}.")
+    return ["", *out] if out else []
 
 
 CSV_FIELDS = ("entry", "seed", "mission", "group", *METRICS, "normalised_cost", "failure", "episodes_used", "wall_time_s", "machine")

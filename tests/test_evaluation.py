@@ -166,6 +166,33 @@ def test_resume_after_interruption(tmp_path):
     assert resumed["entries"][0]["heldout_normalised"] == fresh["entries"][0]["heldout_normalised"]
 
 
+def test_runs_record_library_versions_and_the_board_says_when_they_differ(tmp_path):
+    """Every run's result.json records the versions its numbers depend on; a board built from runs
+    of other versions (or of none recorded) names the library, the versions and the runs."""
+    from agents.versions import RESULT_LIBRARIES, library_versions
+
+    prof = _tiny(agents=["random"], seeds=[0, 1], fixed=["paper"])
+    board = run_profile(prof, str(tmp_path), progress=False, figures=False)
+    now = library_versions()
+    for lib in ("numpy", "numba", "scipy", "cma", "optuna", "cmaes", "nevergrad", "stable-baselines3", "torch"):
+        assert lib in RESULT_LIBRARIES and now[lib]  # installed in the test environment
+    res = json.loads((tmp_path / "runs" / "tiny" / "random" / "seed-0" / "result.json").read_text())
+    assert res["versions"] == now
+    assert board["run_versions"] == {"not_recorded": [], "differ": {}}
+    assert "Runs made with another" not in (tmp_path / "leaderboard.md").read_text()
+    # one run made with another Optuna, one that recorded nothing: the rebuilt board says so
+    res["versions"]["optuna"] = "0.0.1"
+    (tmp_path / "runs" / "tiny" / "random" / "seed-0" / "result.json").write_text(json.dumps(res))
+    old = json.loads((tmp_path / "runs" / "tiny" / "random" / "seed-1" / "result.json").read_text())
+    del old["versions"]
+    (tmp_path / "runs" / "tiny" / "random" / "seed-1" / "result.json").write_text(json.dumps(old))
+    rebuilt = run_profile(prof, str(tmp_path), progress=False, figures=False)
+    assert rebuilt["run_versions"] == {"not_recorded": ["random/seed-1"], "differ": {"optuna": {"now": now["optuna"], "runs": {"0.0.1": ["random/seed-0"]}}}}
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert f"**Runs made with another optuna** than this board's {now['optuna']}: 0.0.1 in 1 run(s) (random/seed-0)" in md
+    assert "1 run(s) recorded no library versions" in md
+
+
 def test_cli_end_to_end_with_schedule_policy(tmp_path, capsys):
     prof = tmp_path / "p.toml"
     prof.write_text(
