@@ -87,6 +87,15 @@ def _TimedVecEnv(venv):
     return _timed_vec_env_class()(venv)
 
 
+def training_reset_seed(seed: int) -> int:
+    """The reset seed of an SB3 learner's first training episode in env 0 (env i: + i): the run's
+    episode seed base (:func:`agents.evaluator.episode_seed_base`), far from the held-out
+    missions' seeds 0 to 19 that the model's own seed would give."""
+    from .evaluator import episode_seed_base
+
+    return episode_seed_base(seed)
+
+
 class SB3Run:
     """A live SB3 model and the record of how it was trained, for exact checkpoints.
 
@@ -114,9 +123,14 @@ class SB3Run:
         algo, env_id, env_kwargs, seed, hp, n_envs = self.spec
         torch.set_num_threads(1)
         hp = dict(hp)
-        venv = _TimedVecEnv(make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs))
+        env_seed = training_reset_seed(seed)
+        venv = _TimedVecEnv(make_vec_env(env_id, n_envs=n_envs, seed=env_seed, env_kwargs=env_kwargs))
         policy = hp.pop("policy", "MlpPolicy")
-        return getattr(stable_baselines3, algo)(policy, venv, seed=seed, device="cpu", verbose=0, **hp)
+        model = getattr(stable_baselines3, algo)(policy, venv, seed=seed, device="cpu", verbose=0, **hp)
+        # SB3 seeds its environments with the model's seed (env i: seed + i, the held-out suite's
+        # range for seeds 0-19): the first reset takes the run's training seeds instead
+        model.get_env().seed(env_seed)
+        return model
 
     @property
     def updates(self) -> int:
@@ -126,9 +140,18 @@ class SB3Run:
     def sim_time_s(self) -> float:
         return self.model.get_env().sim_time_s
 
-    def learn(self, timesteps: int, callback=None) -> None:
-        self.model.learn(total_timesteps=int(timesteps), reset_num_timesteps=not self.chunks, callback=callback, progress_bar=False)
-        self.chunks.append(int(timesteps))
+    def learn(self, timesteps: int, callback=None, max_episodes: int | None = None) -> None:
+        """``model.learn`` for ``timesteps`` more, stopped (SB3's callback protocol) at the vector
+        step in which the ``max_episodes``-th episode of this call ends, if that comes first: no
+        update follows that step, so what the call learnt used no later episode."""
+        from stable_baselines3.common.callbacks import CallbackList
+
+        cb = callback
+        if max_episodes is not None:
+            stop = _stop_at_episodes_class()(int(max_episodes), self.model.num_timesteps + int(timesteps))
+            cb = stop if callback is None else CallbackList([callback, stop])
+        self.model.learn(total_timesteps=int(timesteps), reset_num_timesteps=not self.chunks, callback=cb, progress_bar=False)
+        self.chunks.append((int(timesteps), None if max_episodes is None else int(max_episodes)))
 
     def __getstate__(self):
         return {"spec": self.spec, "chunks": list(self.chunks), "best_sampled": self.best_sampled}
@@ -137,8 +160,33 @@ class SB3Run:
         self.spec, self.best_sampled = d["spec"], d["best_sampled"]
         self.chunks = []
         self.model = self._build()
-        for n in d["chunks"]:  # the same calls again: the same model
-            self.learn(n)
+        for chunk in d["chunks"]:  # the same calls again: the same model
+            n, cap = (chunk, None) if isinstance(chunk, int) else chunk
+            self.learn(n, max_episodes=cap)
+
+
+def episode_ended(info: dict) -> bool:
+    """Whether an environment's step ``info`` ends an episode (its final info holds the cost)."""
+    return "cost" in info
+
+
+def _stop_at_episodes_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopAtEpisodes(BaseCallback):
+        """Stops ``learn`` at the step in which the ``n``-th episode since it started ends; when
+        that is the call's last step (``last_timestep``) and it ends exactly the ``n``-th, the
+        call finishes as usual (PPO's update of a whole rollout)."""
+
+        def __init__(self, n: int, last_timestep: int):
+            super().__init__()
+            self.n, self.last, self.ended = n, last_timestep, 0
+
+        def _on_step(self) -> bool:
+            self.ended += sum(episode_ended(info) for info in self.locals["infos"])
+            return self.ended < self.n or (self.ended == self.n and self.model.num_timesteps >= self.last)
+
+    return StopAtEpisodes
 
 
 class PPOTuner(Tuner):
@@ -181,6 +229,9 @@ class PPOTuner(Tuner):
         model = ps.model
         ept = self._episode_timesteps(evaluator.env_kwargs)
         per_update = self._per_update(model, ept)
+        if budget - self._reserve() - state.episodes <= 0 and ps.updates:  # the budget's episodes are used
+            state.done = True
+            return
         if model.num_timesteps + per_update > (budget - self._reserve()) * ept:  # no room for one more update
             if ps.updates == 0:
                 raise ValueError(
@@ -191,11 +242,14 @@ class PPOTuner(Tuner):
             state.done = True
             return
         costs, actions, infos = [], [], []
+        # the episodes the budget has left: an update of episodes cut short by failures (the
+        # gain-schedule env) would otherwise end more episodes than its timesteps assume
+        left = budget - self._reserve() - state.episodes
 
         class Collect(BaseCallback):
             def _on_step(self) -> bool:
                 for i, info in enumerate(self.locals["infos"]):
-                    if "cost" in info:  # an episode ended
+                    if episode_ended(info) and len(costs) < left:  # an episode ended (those the stop's step ends past the budget are not counted: nothing learns from them)
                         costs.append(info["cost"])
                         acts = self.locals.get("clipped_actions", self.locals.get("actions"))
                         actions.append(np.asarray(acts[i], float))
@@ -203,8 +257,10 @@ class PPOTuner(Tuner):
                 return True
 
         sim0 = ps.sim_time_s
-        ps.learn(per_update, Collect())
+        ps.learn(per_update, Collect(), max_episodes=left)
         evaluator.add_sim_time(ps.sim_time_s - sim0)
+        if len(costs) >= left:  # the budget's last episode ended in this update
+            state.done = True
         if costs:
             c = np.asarray(costs)
             i = int(np.argmin(c))

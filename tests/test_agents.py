@@ -108,6 +108,29 @@ def test_resume_equals_uninterrupted(tmp_path, agent, budget, cfg):
     assert _numbers(resumed) == _numbers(full)
 
 
+#: a gain-schedule task whose downward step overshoots into the stroke for most gains: episodes
+#: end early (6 of 10 random-action episodes fail within 4-14 of 20 intervals)
+SHORT_EPISODES = {"horizon": 0.2, "step_amplitude": -0.3}
+SMALL_SB3 = {
+    "sac": {"overrides": {"n_envs": 4, "learning_starts": 20, "batch_size": 32, "buffer_size": 5000}, "episodes_per_iteration": 4},
+    "ppo-schedule": {"overrides": {"n_envs": 2, "n_steps": 20, "batch_size": 20, "n_epochs": 1}},
+}
+
+
+@pytest.mark.parametrize("agent", ["sac", "ppo-schedule"])
+def test_sb3_learners_stop_at_their_budget_and_resume_across_the_stop(tmp_path, agent):
+    """Failures make gain-schedule episodes shorter than an update's timesteps assume; the learner
+    still stops at its budget of episodes (SAC used 34 of 30 here before), and a run interrupted
+    and resumed equals the uninterrupted one."""
+    full = make_tuner(agent, SMALL_SB3[agent]).run(30, seed=0, env_kwargs=SHORT_EPISODES)
+    assert full.episodes_used == 30
+    assert full.history[-1]["episodes"] == 30
+    ck = str(tmp_path / "ck.pkl")
+    make_tuner(agent, SMALL_SB3[agent]).run(30, seed=0, env_kwargs=SHORT_EPISODES, checkpoint=ck, stop_after=2)
+    resumed = make_tuner(agent, SMALL_SB3[agent]).run(30, seed=0, env_kwargs=SHORT_EPISODES, checkpoint=ck, resume=True)
+    assert _numbers(resumed) == _numbers(full)
+
+
 def test_resume_with_larger_budget(tmp_path):
     ck = str(tmp_path / "ck.pkl")
     make_tuner("ga").run(200, seed=9, checkpoint=ck)

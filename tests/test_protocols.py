@@ -82,6 +82,36 @@ def test_training_draws_are_seeded_apart_from_the_held_out_ones():
     assert set(prof.agents) == set(load_profile("realistic").agents)
 
 
+@pytest.mark.parametrize("agent, cfg, kw", [
+    ("ppo", {"overrides": {"n_envs": 2, "n_steps": 4, "batch_size": 8, "n_epochs": 1}}, {}),
+    ("ppo-schedule", {"overrides": {"n_envs": 2, "n_steps": 20, "batch_size": 20, "n_epochs": 1}}, {"horizon": 0.1}),
+    ("sac", {"overrides": {"n_envs": 2, "learning_starts": 10, "batch_size": 16, "buffer_size": 1000}, "episodes_per_iteration": 2}, {"horizon": 0.1}),
+    ("ars", {}, {}), ("cmaes-schedule", {}, {"horizon": 0.1}), ("cmaes", {}, {}),
+])
+def test_learners_train_on_reset_seeds_apart_from_the_held_out_ones(monkeypatch, agent, cfg, kw):
+    """The seeds every training episode actually resets with (recorded in the environments
+    themselves, whoever drives them: the evaluator, SB3's vector env, a learner's own env) avoid
+    the held-out missions' seeds 0 to 19, for the board's run seeds 0 to 9."""
+    from agents import make_tuner
+    from stewart_env.envs.base import StewartTaskEnv
+
+    seen: list = []
+    orig = StewartTaskEnv._reset_task
+
+    def record(self, seed):
+        seen.append(seed)
+        return orig(self, seed)
+
+    monkeypatch.setattr(StewartTaskEnv, "_reset_task", record)
+    held = set(range(len(REALISTIC_SUITE)))
+    for seed in (0, 9):
+        seen.clear()
+        make_tuner(agent, cfg).run(12, seed=seed, env_kwargs=kw)
+        seeded = [s for s in seen if s is not None]
+        assert seeded, "no seeded reset was seen"
+        assert not set(seeded) & held, sorted(set(seeded) & held)
+
+
 def test_a_draw_the_machine_cannot_do_is_drawn_again():
     """On table1-literal (home near a singularity) some leg-subset steps have no forward-kinematics
     solution; the episode draws again (the fuzzer found the reset raising): every reset works."""
