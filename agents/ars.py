@@ -104,6 +104,7 @@ class ARS(Tuner):
     name = "ars"
     env_id = "StewartGainSchedule-v1"
     supports_tasks = False
+    delivers_gains = False  # its final policy
     defaults = dict(n_directions=8, top_directions=4, step_size=0.02, noise=0.03)
     #: episodes an iteration leaves for scoring the final policy
     final_episodes = 1

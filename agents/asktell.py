@@ -11,7 +11,11 @@ everything else: the evaluation (the vectorised StewartPD-v1 on both cores, or R
 part and told only when a resume with a larger budget has finished it, so that the resumed run
 equals an uninterrupted one), the history, checkpoints after every batch (the object is pickled)
 and exact resume. A factory makes the object: ``factory(**options, seed=seed)`` and, when the
-factory takes a ``budget`` keyword, also ``budget=`` (the run's episodes).
+factory takes a ``budget`` keyword, also ``budget=`` (the episodes the tuner gets: the run's,
+less a selection step's), and when it takes ``noisy``, whether the training cost is noisy.
+An object may also have ``recommend()``, returning the action(s) it would deliver (its own
+noise-aware estimate, such as pycma's distribution mean): the first candidates of the selection
+step that ends a run under a noisy training task (:mod:`agents.selection`).
 
 :class:`CallbackAskTell` turns an optimiser that calls an objective itself (``scipy.optimize``'s
 style) into an ask/tell object: the optimiser runs in a thread whose objective hands each batch
@@ -34,27 +38,28 @@ from .base import RunState, Tuner, TunerError
 __all__ = ["AskTellTuner", "CallbackAskTell", "check_actions"]
 
 
-def check_actions(name: str, X: Any, dim: int = 12) -> np.ndarray:
+def check_actions(name: str, X: Any, dim: int = 12, call: str = "ask()") -> np.ndarray:
     """A tuner's batch as a float (n, dim) array in [-1, 1] (excursions of 1e-9 from rounding are
-    clipped); anything else raises ValueError naming the tuner and the bad entry."""
+    clipped); anything else raises ValueError naming the tuner, the call that returned it and the
+    bad entry."""
     try:
         A = np.asarray(X, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: ask() must return an (n, {dim}) array of numbers, got {type(X).__name__}") from None
+        raise ValueError(f"{name}: {call} must return an (n, {dim}) array of numbers, got {type(X).__name__}") from None
     if A.ndim == 1 and A.size == dim:
         A = A[None]
     if A.ndim != 2 or (A.shape[0] and A.shape[1] != dim):
-        raise ValueError(f"{name}: ask() must return an (n, {dim}) array, got shape {A.shape}")
+        raise ValueError(f"{name}: {call} must return an (n, {dim}) array, got shape {A.shape}")
     if A.shape[0] == 0:
         return A.reshape(0, dim)
     bad = ~np.isfinite(A)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise ValueError(f"{name}: ask() returned a non-finite action: actions[{i}, {j}] = {A[i, j]}")
+        raise ValueError(f"{name}: {call} returned a non-finite action: actions[{i}, {j}] = {A[i, j]}")
     out = np.abs(A) > 1.0 + 1e-9
     if out.any():
         i, j = np.argwhere(out)[0]
-        raise ValueError(f"{name}: ask() returned an action outside [-1, 1]: actions[{i}, {j}] = {A[i, j]}")
+        raise ValueError(f"{name}: {call} returned an action outside [-1, 1]: actions[{i}, {j}] = {A[i, j]}")
     return np.clip(A, -1.0, 1.0)
 
 
@@ -68,6 +73,7 @@ class AskTellTuner(Tuner):
     unused."""
 
     protocol = "ask-tell"
+    selects = True
 
     def __init__(self, name: str, factory: Callable[..., Any], env_id: str = "StewartPD-v1", dim: int = 12, **options: Any):
         self.name = name
@@ -84,7 +90,9 @@ class AskTellTuner(Tuner):
             params = {}
         var_kw = any(p.kind is p.VAR_KEYWORD for p in params.values())
         self._takes_budget = "budget" in params or var_kw
-        known = {k: p for k, p in params.items() if k not in ("seed", "budget") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        #: a factory with a ``noisy`` keyword is told whether the training cost is noisy
+        self._takes_noisy = "noisy" in params
+        known = {k: p for k, p in params.items() if k not in ("seed", "budget", "noisy") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
         unknown = sorted(set(options) - set(known))
         if unknown and not var_kw:
             raise ValueError(f"{name}: unknown options {unknown}; valid: {sorted(known)}")
@@ -98,6 +106,8 @@ class AskTellTuner(Tuner):
         kw["seed"] = int(seed)
         if self._takes_budget:
             kw["budget"] = int(budget)
+        if self._takes_noisy:
+            kw["noisy"] = bool(getattr(self, "noisy_task", False))
         fname = getattr(self.factory, "__qualname__", None) or getattr(self.factory, "value", None) or repr(self.factory)
         try:
             obj = self.factory(**kw)
@@ -112,6 +122,16 @@ class AskTellTuner(Tuner):
             if not callable(getattr(obj, m, None)):
                 raise TypeError(f"{self.name}: the factory returned {type(obj).__name__}, which has no {m}() method")
         return obj
+
+    def recommend(self, state: RunState) -> list[np.ndarray]:
+        """The ask/tell object's own recommendation(s): its optional ``recommend()`` method,
+        returning one action (12,) or several (m, 12) (pycma's distribution mean, Nevergrad's
+        ``recommend()``); none when it has no such method."""
+        f = getattr(state.algo, "recommend", None)
+        if state.algo is None or not callable(f):
+            return []
+        R = check_actions(self.name, self._call("recommend()", f), self.dim, call="recommend()").reshape(-1, self.dim)
+        return list(R)
 
     def _call(self, what: str, f: Callable[..., Any], *args: Any) -> Any:
         """``f(*args)``, a call into the ask/tell object; its exception is named (tuner and call)."""

@@ -14,6 +14,7 @@ from stewart_env.gains import action_to_gains
 from stewart_env.io import atomic_json, atomic_write, json_safe
 
 from .evaluator import Evaluator
+from .selection import SELECTION_CANDIDATES, choose, distinct, inference_seeds, selection_plan, selection_seeds
 from .versions import library_versions
 
 __all__ = ["TuneResult", "RunState", "Tuner", "TunerError", "ANYTIME_BUDGETS", "atomic_write", "atomic_json"]
@@ -81,6 +82,15 @@ class RunState:
     #: {budget: {"cost": best cost, "action": best action}} at each of ANYTIME_BUDGETS the run
     #: passed, to the episode (policy tuners keep {"policy": ...} at the end of the iteration)
     anytime: dict = field(default_factory=dict)
+    #: the best distinct candidates seen, ``[[cost, action], ...]`` from the lowest cost (at most
+    #: SELECTION_CANDIDATES): the selection step's candidates after the tuner's recommendation
+    top: list = field(default_factory=list)
+    #: the selection step's record (agents.selection), None before it or without one
+    selection: dict | None = None
+    #: episodes the selection step used (charged to the budget, apart from the tuning's)
+    selection_episodes: int = 0
+    #: the inference value of the delivered gains under a noisy training task (not charged)
+    inference: dict | None = None
 
     def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float, per: int = 1) -> None:
         """A batch evaluated in order: ``costs[j]`` of ``actions[j]``, each the mean of ``per``
@@ -99,9 +109,44 @@ class RunState:
             self.best_action = np.asarray(actions[i], dtype=float).copy()
             self.best_info = infos[i]
         self.episodes += len(costs) * per
+        self._keep_top(costs, actions)
         self.history.append(
             {"episodes": self.episodes, "best_cost": self.best_cost, "batch_mean_cost": float(np.mean(costs)), "wall_time_s": wall}
         )
+
+
+    def _keep_top(self, costs: np.ndarray, actions: np.ndarray) -> None:
+        """Merge a batch into :attr:`top` (the lowest costs first; an action seen again keeps its
+        first cost, ties keep the earlier candidate)."""
+        kept = list(getattr(self, "top", None) or [])
+        order = np.argsort(costs, kind="stable")[:SELECTION_CANDIDATES]
+        for j in order.tolist():
+            a = np.asarray(actions[j], float).tolist()
+            if any(a == b for _, b in kept):
+                continue
+            kept.append([float(costs[j]), a])
+        kept.sort(key=lambda t: t[0])  # stable: the earlier of equal costs first
+        self.top = kept[:SELECTION_CANDIDATES]
+
+
+def reported_cost(state: RunState) -> float:
+    """A run's cost: the inference value of what it delivers under a noisy training task (its
+    mean on the fixed draws), else the delivered gains' cost (a deterministic task)."""
+    return float(state.inference["mean"] if state.inference else state.best_cost)
+
+
+def noise_record(state: RunState) -> dict:
+    """The result's ``extra`` entries of a noisy run: the inference value, the selection step and
+    the best cost seen (a diagnostic: the luckiest draw of the best candidates)."""
+    out: dict = {}
+    if state.inference:
+        out["inference"] = dict(state.inference)
+    if state.selection:
+        out["selection"] = {k: v for k, v in state.selection.items() if k != "best_seen"}
+        out["best_seen_cost"] = state.selection["best_seen"]["cost"]
+    elif state.inference:
+        out["best_seen_cost"] = float(state.best_cost)
+    return out
 
 
 def _anytime(state: RunState) -> dict:
@@ -130,6 +175,12 @@ class Tuner:
     #: whether the tuner scores gain sets through the evaluator only (and so can tune on a set of
     #: tasks at once, ``tasks=``); tuners that drive an environment themselves cannot
     supports_tasks = True
+    #: whether the run ends, under a noisy training task, with the selection step of
+    #: :mod:`agents.selection` (gain searches: the GA, random search, every ask/tell tuner)
+    selects = False
+    #: whether the run delivers one fixed gain set (its inference value is then measured under
+    #: a noisy training task); policy learners deliver their final policy
+    delivers_gains = True
 
     def __init__(self, **config: Any):
         unknown = set(config) - set(self.defaults)
@@ -147,6 +198,11 @@ class Tuner:
 
     def finalize(self, state: RunState, evaluator: Evaluator, budget: int) -> None:
         """Optional last step (e.g. scoring a final policy); default nothing."""
+
+    def recommend(self, state: RunState) -> list[np.ndarray]:
+        """The tuner's own recommendation(s) of what to deliver, the selection step's first
+        candidates (a noise-aware estimate such as pycma's distribution mean); default none."""
+        return []
 
     def snapshot(self, state: RunState, evaluator: Evaluator) -> dict | None:
         """What the tuner would deliver now, for the anytime scores, when that is not the best
@@ -215,12 +271,20 @@ class Tuner:
                 raise ValueError(f"cannot resume {checkpoint} with budget {budget}: the run has already used {state.episodes} episodes")
             evaluator.set_counters(state.episodes, state.sim_time_s)
             state.done = False
+            if state.selection is not None:  # a finished run continued: tuning goes on from the best seen
+                seen = state.selection["best_seen"]
+                state.best_cost, state.best_action, state.best_info = seen["cost"], np.asarray(seen["action"], float), seen["info"]
+                state.selection, state.selection_episodes, state.inference = None, 0, None
+                state.history = [h for h in state.history if "selected_cost" not in h]
+        plan = selection_plan(budget, evaluator.noisy) if self.selects else None
+        tuning = budget if plan is None else plan.tuning  # the episodes the tuner itself gets
+        self.noisy_task = evaluator.noisy
         if state is None:
-            state = RunState(algo=self.init_state(seed, budget))
+            state = RunState(algo=self.init_state(seed, tuning))
         t0 = time.perf_counter() - state.wall_time_s
         n_iter = 0
-        while state.episodes < budget and not state.done:
-            self.iterate(state, evaluator, budget)
+        while state.episodes < tuning and not state.done:
+            self.iterate(state, evaluator, tuning)
             state.wall_time_s = time.perf_counter() - t0
             state.sim_time_s = evaluator.sim_time_s
             self._policy_anytime(state, evaluator)
@@ -233,11 +297,50 @@ class Tuner:
             n_iter += 1
             if stop_after is not None and n_iter >= stop_after:
                 break
-        if state.episodes >= budget or state.done:
-            self.finalize(state, evaluator, budget)
-            state.wall_time_s = time.perf_counter() - t0
+        if state.episodes >= tuning or state.done:
+            self.finalize(state, evaluator, tuning)
+            if plan is not None and state.best_action is not None:
+                self._select(state, evaluator, plan, seed)
             state.sim_time_s = evaluator.sim_time_s
+            if evaluator.noisy and self.delivers_gains and state.best_action is not None:
+                self._infer(state, evaluator)
+            state.wall_time_s = time.perf_counter() - t0
         return self.result(state, seed, budget, evaluator)
+
+    def _select(self, state: RunState, evaluator: Evaluator, plan, seed: int) -> None:
+        """The selection step (:mod:`agents.selection`): the tuner's recommendation(s) and the
+        best distinct gain sets seen, each on the same draws; the lowest mean is delivered."""
+        recs = [np.clip(np.asarray(a, float).reshape(12), -1, 1) for a in self.recommend(state)]
+        seen = [np.asarray(a, float) for _, a in state.top] or [np.asarray(state.best_action, float)]
+        cands = distinct(recs + seen, plan.candidates)
+        source = ["recommendation" if any(np.array_equal(c, r) for r in recs) else "seen" for c in cands]
+        k, m = len(cands), plan.draws
+        seeds = selection_seeds(seed, m)
+        costs, infos = evaluator.evaluate_at(np.repeat(np.stack(cands), m, axis=0), seeds * k)
+        C = np.asarray(costs, float).reshape(k, m)
+        i = choose(C)
+        state.selection = {
+            "budget": plan.budget, "tuning_episodes": plan.tuning, "draws": m, "first_seed": seeds[0], "chosen": i,
+            "candidates": [{"source": src, "action": c.tolist(), "mean": float(C[j].mean()), "sem": float(C[j].std(ddof=1) / np.sqrt(m)),
+                            "failures": int(sum(infos[j * m + d].get("failure") is not None for d in range(m)))} for j, (src, c) in enumerate(zip(source, cands))],
+            "best_seen": {"cost": float(state.best_cost), "action": np.asarray(state.best_action, float).tolist(), "info": state.best_info},
+        }  # fmt: skip
+        state.selection_episodes = k * m
+        state.best_action, state.best_cost = cands[i].copy(), float(C[i].mean())
+        state.best_info = {**infos[i * m], "selection_mean_cost": float(C[i].mean())}
+        last = state.history[-1]["best_cost"] if state.history else state.selection["best_seen"]["cost"]
+        state.history.append({"episodes": state.episodes + state.selection_episodes, "best_cost": last, "selected_cost": float(C[i].mean()), "wall_time_s": state.wall_time_s})
+
+    def _infer(self, state: RunState, evaluator: Evaluator) -> None:
+        """The inference value of the delivered gains: their mean cost on the fixed training draws
+        of :func:`agents.selection.inference_seeds` (not charged to the budget, nor counted as
+        simulation time of the run)."""
+        seeds = inference_seeds()
+        t = time.perf_counter()
+        costs, infos = evaluator.evaluate_at(np.repeat(np.asarray(state.best_action, float)[None], len(seeds), axis=0), seeds, simulation_time=False)
+        c = np.asarray(costs, float)
+        state.inference = {"draws": len(seeds), "first_seed": seeds[0], "mean": float(c.mean()), "sem": float(c.std(ddof=1) / np.sqrt(c.size)),
+                           "failures": int(sum(i.get("failure") is not None for i in infos)), "wall_time_s": time.perf_counter() - t}  # fmt: skip
 
     def save(self, path: str, state: RunState, seed: int, evaluator: Evaluator) -> None:
         from . import checkpoint as ck
@@ -257,10 +360,10 @@ class Tuner:
             raise TunerError(f"{self.name}: no episode was evaluated (its first ask() returned an empty batch, or its run ended before any episode)")
         kp, kd = action_to_gains(np.clip(state.best_action, -1, 1), evaluator.gain_box)
         return TuneResult(
-            agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes,
-            kp=[float(v) for v in kp], kd=[float(v) for v in kd], cost=float(state.best_cost),
+            agent=self.name, seed=int(seed), budget=budget, episodes_used=state.episodes + state.selection_episodes,
+            kp=[float(v) for v in kp], kd=[float(v) for v in kd], cost=reported_cost(state),
             wall_time_s=float(state.wall_time_s), sim_time_s=float(state.sim_time_s), history=list(state.history), env_id=self.env_id,
             env_kwargs=evaluator.env_kwargs, config=dict(self.config),
             extra={"best_info": state.best_info, "best_action": state.best_action.tolist(), "anytime": _anytime(state),
-                   **({"tasks": evaluator.tasks} if evaluator.tasks else {})},
+                   **({"tasks": evaluator.tasks} if evaluator.tasks else {}), **noise_record(state)},
         )  # fmt: skip

@@ -53,6 +53,11 @@ class CMAAskTell:
     def tell(self, actions: np.ndarray, costs: np.ndarray) -> None:
         self.es.tell(list(actions), list(costs))
 
+    def recommend(self) -> np.ndarray:
+        """pycma's best estimate under noise: the distribution mean in the box
+        (``es.result.xfavorite``, the phenotype of the mean)."""
+        return np.clip(np.asarray(self.es.result.xfavorite, float), -1.0, 1.0)
+
 
 def cma_ask_tell(seed: int, sigma0: float = 0.5, x0=None, popsize: int | None = None, tolfun: float = 1e-11) -> CMAAskTell:
     """The ``cmaes`` entry: pycma from the centre of the box (or ``x0``) with ``sigma0``."""

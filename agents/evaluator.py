@@ -40,16 +40,31 @@ def _venv(env_id: str, env_kwargs: tuple, n: int):
     return _VENVS[key]
 
 
-def evaluate_chunk(env_id: str, env_kwargs: tuple, actions: np.ndarray, first_seed: int) -> tuple[np.ndarray, list[dict]]:
-    """Costs and per-episode infos of ``actions`` (n, 12); episode i resets with ``first_seed + i``."""
+def evaluate_chunk(env_id: str, env_kwargs: tuple, actions: np.ndarray, first_seed: int | Sequence[int]) -> tuple[np.ndarray, list[dict]]:
+    """Costs and per-episode infos of ``actions`` (n, 12); episode i resets with ``first_seed + i``
+    (or with ``first_seed[i]``, a list of n seeds)."""
     n = actions.shape[0]
     venv = _venv(env_id, env_kwargs, n)
-    venv.reset(seed=int(first_seed))
+    venv.reset(seed=int(first_seed) if np.isscalar(first_seed) else [int(s) for s in first_seed])
     _, rewards, _, _, infos = venv.step(actions.astype(np.float32))
     fin = infos["final_info"]
     keys = [k for k in fin if not k.startswith("_")]
     per = [{k: _py(fin[k][i]) for k in keys} for i in range(n)]
     return -np.asarray(rewards, dtype=float), per
+
+
+def _actions(actions: Any) -> np.ndarray:
+    actions = np.asarray(actions, dtype=float)
+    if actions.ndim != 2 or actions.shape[1] != 12:
+        raise ValueError(f"actions must have shape (n, 12), got {actions.shape}")
+    return actions
+
+
+def seed_dependent(task: Any) -> bool:
+    """Whether an episode of ``task`` (a :class:`~stewart_env.envs.task.TaskConfig`) depends on
+    its reset seed: a training ``distribution``, ``randomise`` draws, a ``payload_range`` or a
+    noisy sensor."""
+    return bool(task.distribution is not None or task.randomise or task.payload_range is not None or task.sensor.noisy)
 
 
 def _py(v):
@@ -159,12 +174,17 @@ class Evaluator:
         env = gym.make(env_id, **self.env_kwargs)
         #: the machine's gain box: where the actions map to
         self.gain_box = env.unwrapped.gain_box
+        noisy = [seed_dependent(env.unwrapped.task)]
         env.close()
         for t in self.tasks or []:
             e = gym.make(env_id, **{**self.env_kwargs, **t})
             if e.unwrapped.gain_box != self.gain_box:
                 raise ValueError(f"task {t!r} has another gain box ({e.unwrapped.gain_box}) than {self.env_kwargs!r} ({self.gain_box}): tasks must share the machine")
+            noisy.append(seed_dependent(e.unwrapped.task))
             e.close()
+        #: whether an episode's cost depends on its reset seed (a training distribution, machine
+        #: or payload draws, sensor noise): the training cost is then noisy
+        self.noisy = any(noisy)
 
     def _ray(self):
         if self._remote is None:
@@ -204,15 +224,32 @@ class Evaluator:
 
     def evaluate(self, actions: Sequence[Sequence[float]] | np.ndarray) -> tuple[np.ndarray, list[dict]]:
         """Costs (n,) and infos of a batch of actions (n, 12), as episodes ``episodes..episodes+n-1``."""
-        actions = np.asarray(actions, dtype=float)
-        if actions.ndim != 2 or actions.shape[1] != 12:
-            raise ValueError(f"actions must have shape (n, 12), got {actions.shape}")
+        actions = _actions(actions)
+        out = self._scored(actions, self.seed_base + self.episodes)
+        self.episodes += actions.shape[0]
+        return out
+
+    def evaluate_at(self, actions: Sequence[Sequence[float]] | np.ndarray, seeds: Sequence[int], *, simulation_time: bool = True) -> tuple[np.ndarray, list[dict]]:
+        """Costs (n,) and infos of actions (n, 12), episode i reset with ``seeds[i]``: the same
+        draws for several gain sets (common random numbers). The run's episode counter, and so
+        the seeds of its later episodes, does not move: the caller counts these episodes. With
+        ``simulation_time=False`` the wall time is not counted either (a measurement of the
+        harness's, not the run's)."""
+        actions = _actions(actions)
+        seeds = [int(s) for s in seeds]
+        if len(seeds) != actions.shape[0]:
+            raise ValueError(f"evaluate_at needs one seed per action: {actions.shape[0]} actions, {len(seeds)} seeds")
+        sim0 = self.sim_time_s
+        out = self._scored(actions, seeds)
+        if not simulation_time:
+            self.sim_time_s = sim0
+        return out
+
+    def _scored(self, actions: np.ndarray, first: int | list[int]) -> tuple[np.ndarray, list[dict]]:
         n = actions.shape[0]
-        first = self.seed_base + self.episodes
         t = time.perf_counter()
         per_task = [self._evaluate_one(frozen, actions, first) for frozen in self._frozen_tasks]
         self.sim_time_s += time.perf_counter() - t
-        self.episodes += n
         if self.penalty is not None:
             per_task = [self._penalised(actions, c, i) for c, i in per_task]
         if self.tasks is None:
@@ -230,7 +267,7 @@ class Evaluator:
         infos = [dict(info, unpenalised_cost=float(c), requirement_penalty=float(p)) for info, c, p in zip(infos, costs, pen)]
         return np.asarray(costs, float) + pen, infos
 
-    def _evaluate_one(self, frozen: tuple, actions: np.ndarray, first: int) -> tuple[np.ndarray, list[dict]]:
+    def _evaluate_one(self, frozen: tuple, actions: np.ndarray, first: int | list[int]) -> tuple[np.ndarray, list[dict]]:
         n = actions.shape[0]
         if self.backend == "local":
             return evaluate_chunk(self.env_id, frozen, actions, first)
@@ -239,7 +276,8 @@ class Evaluator:
         remote = self._ray()
         w = max(1, min(n, self.num_workers or int(ray.available_resources().get("CPU", 2))))
         size = math.ceil(n / w)
-        refs = [remote.remote(self.env_id, frozen, actions[s : s + size], first + s) for s in range(0, n, size)]
+        part = (lambda s: first + s) if isinstance(first, int) else (lambda s: first[s : s + size])
+        refs = [remote.remote(self.env_id, frozen, actions[s : s + size], part(s)) for s in range(0, n, size)]
         parts = ray.get(refs)
         return np.concatenate([p[0] for p in parts]), [i for p in parts for i in p[1]]
 

@@ -130,10 +130,13 @@ class NevergradAskTell:
     checkpoint keeps the options and the told batches, and unpickling builds the optimiser again
     from its seed and replays them (checked: the replay must ask the same candidates)."""
 
-    def __init__(self, name: str, seed: int, budget: int, batch: int):
+    def __init__(self, name: str, seed: int, budget: int, batch: int, noisy: bool = False):
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch!r}")
         self.args = (str(name), int(seed), int(budget), int(batch))
+        #: a noisy cost: the parametrization is marked non-deterministic, which Nevergrad's
+        #: optimiser choice and ``recommend()`` (a pessimistic bound favouring re-evaluated points) read
+        self.noisy = bool(noisy)
         self._log: list[tuple[np.ndarray, np.ndarray]] = []
         self._build()
 
@@ -145,6 +148,7 @@ class NevergradAskTell:
         name, seed, budget, batch = self.args
         param = ng.p.Array(shape=(DIM,), lower=-1.0, upper=1.0)
         param.random_state = np.random.RandomState(seed % 2**32)
+        param.function.deterministic = not self.noisy
         self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget, num_workers=batch)
         self._cands: list = []
         for X, c in self._log:
@@ -174,15 +178,21 @@ class NevergradAskTell:
         self._log.append((self._asked, c))
         self._tell(c)
 
+    def recommend(self) -> np.ndarray:
+        """Nevergrad's ``recommend()``: under a noisy cost (non-deterministic parametrization) a
+        pessimistic estimate that favours re-evaluated points, else the best seen."""
+        return np.asarray(self.opt.recommend().value, dtype=float)
+
     def close(self) -> None:
         """Stop the threads of optimisers that run scipy inside (they would keep a process alive)."""
         _stop_messaging_threads(self.opt, set())
 
     def __getstate__(self) -> dict:
-        return {"args": self.args, "_log": self._log, "_rewait": bool(self._cands)}
+        return {"args": self.args, "noisy": self.noisy, "_log": self._log, "_rewait": bool(self._cands)}
 
     def __setstate__(self, d: dict) -> None:
         self.args, self._log = d["args"], d["_log"]
+        self.noisy = bool(d.get("noisy", False))
         self._build()
         if d.get("_rewait"):  # a batch asked but not told: asked again (the same, by determinism)
             self.ask()
@@ -235,7 +245,8 @@ def _stop_messaging_threads(obj: Any, seen: set) -> None:
                     _stop_messaging_threads(x, seen)
 
 
-def nevergrad_ngopt(seed: int, budget: int, batch: int = 10, optimizer: str = "NGOpt") -> NevergradAskTell:
+def nevergrad_ngopt(seed: int, budget: int, batch: int = 10, optimizer: str = "NGOpt", noisy: bool = False) -> NevergradAskTell:
     """The ``nevergrad`` entry: ``NGOpt`` (or another registered ``optimizer``) with the budget,
-    the dimension and ``num_workers = batch``."""
-    return NevergradAskTell(optimizer, seed, budget, batch)
+    the dimension and ``num_workers = batch``; ``noisy`` (set by the tuner loop from the training
+    task) marks the parametrization non-deterministic."""
+    return NevergradAskTell(optimizer, seed, budget, batch, noisy)

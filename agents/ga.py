@@ -127,6 +127,7 @@ class GeneticAlgorithm(Tuner):
     """Binary GA: roulette reproduction, crossover, mutation, (mu + lambda) survivors."""
 
     name = "ga"
+    selects = True
     defaults = dict(
         population=100, bits=10, decoding="linear", mutation="chromosome", mutation_rate=0.10,
         crossover="single_point", crossover_rate=0.9, selection="roulette",

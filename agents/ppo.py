@@ -309,6 +309,7 @@ class PPOScheduleTuner(PPOTuner):
 
     name = "ppo-schedule"
     env_id = "StewartGainSchedule-v1"
+    delivers_gains = False  # its final policy
     def _episode_timesteps(self, env_kwargs: dict) -> int:
         from stewart_env.envs.task import TaskConfig
 

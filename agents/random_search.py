@@ -12,6 +12,7 @@ __all__ = ["RandomSearch"]
 class RandomSearch(Tuner):
     name = "random"
     defaults = dict(batch=100)
+    selects = True
 
     def init_state(self, seed: int, budget: int):
         return np.random.default_rng(np.random.SeedSequence([seed, 3]))

@@ -116,6 +116,8 @@ class CMAESSchedule(AskTellTuner):
     each candidate scored as a schedule."""
 
     supports_tasks = False  # it scores schedules on its own environment
+    selects = False  # it delivers a schedule (a policy), not one of the gain sets it scored
+    delivers_gains = False
 
     def __init__(self, **options):
         super().__init__("cmaes-schedule", cma_schedule_ask_tell, env_id="StewartGainSchedule-v1", **options)

@@ -433,7 +433,8 @@ def test_reevaluation_tells_the_mean_of_each_candidates_draws():
     told, pairs = np.concatenate(objs["r2"].told), np.concatenate(objs["dup"].told).reshape(-1, 2)
     assert told.shape == (6,) and np.array_equal(told, pairs.mean(axis=1))
     assert np.any(pairs[:, 0] != pairs[:, 1])  # the two draws of a candidate differ: re-evaluation averages noise
-    assert res.cost == told.min()  # the delivered gains: the best mean, not the luckiest draw
+    assert res.extra["best_seen_cost"] == told.min()  # the delivered gains: the best mean, not the luckiest draw
+    assert res.cost == res.extra["inference"]["mean"]  # reported: their mean on the fixed inference draws
     short = AskTellTuner("re", factory("r3", 1), reevaluations=4).run(10, seed=3, **kw)
     assert short.episodes_used == 8  # two candidates of 4 episodes; the last 2 episodes cannot score a third
     for bad in (0, 1.5, True):

@@ -120,7 +120,7 @@ def test_tuning_subject_to_requirements_adds_their_penalty_and_resumes_only_with
     pen = RequirementPenalty("table1", {"preset": "realistic"}, req)
     res = run_agent("cmaes", 22, 0, str(tmp_path / "r"), env_kwargs={"machine": "table1", "preset": "realistic"}, penalty=pen, progress=False)
     info = res["extra"]["best_info"]
-    assert res["cost"] == pytest.approx(info["unpenalised_cost"] + info["requirement_penalty"], rel=1e-12)
+    assert res["extra"]["best_seen_cost"] == pytest.approx(info["unpenalised_cost"] + info["requirement_penalty"], rel=1e-12)
     assert info["requirement_penalty"] >= 0 and info["cost"] == info["unpenalised_cost"]
     # the penalty itself: a heavily overshooting gain set is charged 10 x its relative excess
     v = pen(np.zeros((1, 12)), [{"overshoot": 0.03, "settling_time": 0.1, "steady_state_error": 0.0, "peak_force": 10.0, "kp": [1e5] * 6, "kd": [1e4] * 6}])
