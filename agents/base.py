@@ -102,7 +102,8 @@ class RunState:
                 j = int(np.argmin(costs[:k]))
                 best, act = (float(costs[j]), actions[j]) if costs[j] < self.best_cost else (self.best_cost, self.best_action)
                 if act is not None:
-                    self.anytime = {**getattr(self, "anytime", {}), mark: {"cost": best, "action": np.asarray(act, float).tolist()}}
+                    seen = _merged_top(getattr(self, "top", None) or [], costs[:k], actions[:k])
+                    self.anytime = {**getattr(self, "anytime", {}), mark: {"cost": best, "action": np.asarray(act, float).tolist(), "seen": seen}}
         i = int(np.argmin(costs))
         if costs[i] < self.best_cost:
             self.best_cost = float(costs[i])
@@ -116,17 +117,35 @@ class RunState:
 
 
     def _keep_top(self, costs: np.ndarray, actions: np.ndarray) -> None:
-        """Merge a batch into :attr:`top` (the lowest costs first; an action seen again keeps its
-        first cost, ties keep the earlier candidate)."""
-        kept = list(getattr(self, "top", None) or [])
-        order = np.argsort(costs, kind="stable")[:SELECTION_CANDIDATES]
-        for j in order.tolist():
-            a = np.asarray(actions[j], float).tolist()
-            if any(a == b for _, b in kept):
-                continue
-            kept.append([float(costs[j]), a])
-        kept.sort(key=lambda t: t[0])  # stable: the earlier of equal costs first
-        self.top = kept[:SELECTION_CANDIDATES]
+        self.top = _merged_top(getattr(self, "top", None) or [], costs, actions)
+
+
+def _merged_top(top: list, costs: np.ndarray, actions: np.ndarray) -> list:
+    """``top`` (``[[cost, action], ...]``) with a batch merged in: the SELECTION_CANDIDATES lowest
+    costs of distinct actions, lowest first (an action seen again keeps its first cost; ties keep
+    the earlier candidate)."""
+    kept = list(top)
+    order = np.argsort(costs, kind="stable")[:SELECTION_CANDIDATES]
+    for j in order.tolist():
+        a = np.asarray(actions[j], float).tolist()
+        if any(a == b for _, b in kept):
+            continue
+        kept.append([float(costs[j]), a])
+    kept.sort(key=lambda t: t[0])  # stable: the earlier of equal costs first
+    return kept[:SELECTION_CANDIDATES]
+
+
+def inference_value(evaluator: Evaluator, action: np.ndarray) -> dict:
+    """The inference value of a gain set: its mean cost on the fixed training draws of
+    :func:`agents.selection.inference_seeds`, with its standard error, failures and wall time
+    (a measurement of the harness's: not charged to the budget, nor counted as the run's
+    simulation time)."""
+    seeds = inference_seeds()
+    t = time.perf_counter()
+    costs, infos = evaluator.evaluate_at(np.repeat(np.asarray(action, float)[None], len(seeds), axis=0), seeds, simulation_time=False)
+    c = np.asarray(costs, float)
+    return {"draws": len(seeds), "first_seed": seeds[0], "mean": float(c.mean()), "sem": float(c.std(ddof=1) / np.sqrt(c.size)),
+            "failures": int(sum(i.get("failure") is not None for i in infos)), "wall_time_s": time.perf_counter() - t}  # fmt: skip
 
 
 def reported_cost(state: RunState) -> float:
@@ -141,6 +160,9 @@ def noise_record(state: RunState) -> dict:
     out: dict = {}
     if state.inference:
         out["inference"] = dict(state.inference)
+        # the inference value of what the run would have delivered at each budget, then at its own
+        trace = [{"episodes": int(m), "best_cost": s["inference"]} for m, s in sorted(state.anytime.items()) if "inference" in s]
+        out["inference_trace"] = trace + [{"episodes": state.episodes + state.selection_episodes, "best_cost": reported_cost(state)}]
     if state.selection:
         out["selection"] = {k: v for k, v in state.selection.items() if k != "best_seen"}
         out["best_seen_cost"] = state.selection["best_seen"]["cost"]
@@ -285,6 +307,10 @@ class Tuner:
         n_iter = 0
         while state.episodes < tuning and not state.done:
             self.iterate(state, evaluator, tuning)
+            if plan is not None:  # the recommendation at each anytime budget passed (after the iteration that passed it)
+                for mark, snap in state.anytime.items():
+                    if "recommended" not in snap and "seen" in snap:
+                        snap["recommended"] = [np.asarray(a, float).tolist() for a in self.recommend(state)]
             state.wall_time_s = time.perf_counter() - t0
             state.sim_time_s = evaluator.sim_time_s
             self._policy_anytime(state, evaluator)
@@ -304,6 +330,8 @@ class Tuner:
             state.sim_time_s = evaluator.sim_time_s
             if evaluator.noisy and self.delivers_gains and state.best_action is not None:
                 self._infer(state, evaluator)
+                if self.selects:
+                    self._anytime_deliveries(state, evaluator, seed, budget)
             state.wall_time_s = time.perf_counter() - t0
         return self.result(state, seed, budget, evaluator)
 
@@ -332,15 +360,29 @@ class Tuner:
         state.history.append({"episodes": state.episodes + state.selection_episodes, "best_cost": last, "selected_cost": float(C[i].mean()), "wall_time_s": state.wall_time_s})
 
     def _infer(self, state: RunState, evaluator: Evaluator) -> None:
-        """The inference value of the delivered gains: their mean cost on the fixed training draws
-        of :func:`agents.selection.inference_seeds` (not charged to the budget, nor counted as
-        simulation time of the run)."""
-        seeds = inference_seeds()
-        t = time.perf_counter()
-        costs, infos = evaluator.evaluate_at(np.repeat(np.asarray(state.best_action, float)[None], len(seeds), axis=0), seeds, simulation_time=False)
-        c = np.asarray(costs, float)
-        state.inference = {"draws": len(seeds), "first_seed": seeds[0], "mean": float(c.mean()), "sem": float(c.std(ddof=1) / np.sqrt(c.size)),
-                           "failures": int(sum(i.get("failure") is not None for i in infos)), "wall_time_s": time.perf_counter() - t}  # fmt: skip
+        """The inference value of the delivered gains (:func:`inference_value`)."""
+        state.inference = inference_value(evaluator, state.best_action)
+
+    def _anytime_deliveries(self, state: RunState, evaluator: Evaluator, seed: int, budget: int) -> None:
+        """What the run would have delivered at each anytime budget below its own, and its
+        inference value: the selection a run of that budget makes (on its own draws; below the
+        selection's smallest budget, the recommendation, else the best seen), over the candidates
+        the run had then. A measurement of the harness's: not charged to the budget."""
+        for mark, snap in sorted(state.anytime.items()):
+            if int(mark) >= budget or "seen" not in snap or "inference" in snap:
+                continue
+            recs = [np.asarray(a, float) for a in snap.get("recommended", [])]
+            plan = selection_plan(int(mark), True)
+            cands = distinct(recs + [np.asarray(a, float) for _, a in snap["seen"]], SELECTION_CANDIDATES if plan else 1)
+            if plan is not None and len(cands) > 1:
+                seeds = selection_seeds(seed, plan.draws)
+                costs, _ = evaluator.evaluate_at(np.repeat(np.stack(cands), plan.draws, axis=0), seeds * len(cands), simulation_time=False)
+                pick = cands[choose(np.asarray(costs, float).reshape(len(cands), plan.draws))]
+            else:
+                pick = cands[0]
+            snap["best_seen_action"] = snap["action"]
+            snap["action"] = pick.tolist()
+            snap["inference"] = inference_value(evaluator, pick)["mean"]
 
     def save(self, path: str, state: RunState, seed: int, evaluator: Evaluator) -> None:
         from . import checkpoint as ck

@@ -59,6 +59,8 @@ class BoardEntry(_Record):
     returns: str
     n_runs: int
     training_cost: dict
+    #: under a noisy training task, the runs' reported costs (inference values); None otherwise
+    training_distribution_cost: dict | None
     heldout_normalised: dict
     groups: dict
     static_sag: float | None
@@ -74,7 +76,7 @@ class BoardEntry(_Record):
     anytime: dict | None = None
     curve: dict | None = None
     rank: int = 0
-    _optional = ("anytime", "curve")
+    _optional = ("anytime", "curve", "training_distribution_cost")
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,6 +113,13 @@ def _versions() -> dict:
         except md.PackageNotFoundError:
             v[p] = None
     return v
+
+
+def cost_trace(result: dict) -> list[dict]:
+    """A run's cost against episodes for the curves and the ERT: under a noisy training task the
+    inference value of what it would deliver at each budget (``extra.inference_trace``), else its
+    best cost so far (the history)."""
+    return (result.get("extra") or {}).get("inference_trace") or result["history"]
 
 
 def _curve(history: list[dict], grid: np.ndarray) -> np.ndarray:
@@ -182,7 +191,7 @@ def _fixed_target(profile: Profile, runs: dict[str, list[dict]]) -> dict:
     learners = {a: rs for a, rs in runs.items() if not _is_fixed(a)}
     if not learners:
         return {}
-    best = min(min(h["best_cost"] for h in r["result"]["history"]) for rs in learners.values() for r in rs)
+    best = min(min(h["best_cost"] for h in cost_trace(r["result"])) for rs in learners.values() for r in rs)
     high = random_median_cost(dict(profile.train_env))
     if not high > best:
         return {}
@@ -191,7 +200,7 @@ def _fixed_target(profile: Profile, runs: dict[str, list[dict]]) -> dict:
     grid = np.unique(np.geomspace(1, top, 60).round())
     per = {}
     for a, rs in learners.items():
-        hits = np.array([[stats.hitting_episodes(r["result"]["history"], t) for t in targets] for r in rs])
+        hits = np.array([[stats.hitting_episodes(cost_trace(r["result"]), t) for t in targets] for r in rs])
         used = np.array([r["result"]["episodes_used"] for r in rs], float)
         wall = np.array([r["result"]["wall_time_s"] for r in rs], float)
         per[a] = {
@@ -200,10 +209,14 @@ def _fixed_target(profile: Profile, runs: dict[str, list[dict]]) -> dict:
             "runs": len(rs),
             "wall_per_episode_s": float((wall / np.maximum(used, 1)).mean()),
             "ecdf": stats.runtime_ecdf(hits, grid).tolist(),
+            # what the runs' costs against episodes are: the inference value of what each would deliver, or the best seen
+            "trace": "inference" if all((r["result"].get("extra") or {}).get("inference_trace") for r in rs) else "best seen",
         }
     return {"targets": targets.tolist(), "random_median": high, "best_found": best, "ecdf_episodes": grid.tolist(), "entries": per,
             "definition": "ERT = episodes of all runs (unsuccessful ones with all they used) / successful runs; a run reaches a target "
-                          "when its best cost so far (best sampled episode, for policy learners) is at or below it"}  # fmt: skip
+                          "when its cost is at or below it: under a noisy training task the inference value of what it would deliver "
+                          "at that budget (an entry's trace 'inference'), else its best cost so far (best sampled episode, for policy "
+                          "learners; trace 'best seen')"}  # fmt: skip
 
 
 def build_leaderboard(profile: Profile, runs_root: str) -> Board:
@@ -237,6 +250,9 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
             "returns": _spec(agent).returns,
             "n_runs": len(rs),
             "training_cost": stats.interval_estimates(cost[:, :1], reps=reps),
+            # under a noisy training task: the runs' reported costs, each the inference value of what it delivers
+            "training_distribution_cost": (stats.interval_estimates(np.array([[r["result"]["cost"]] for r in rs]), reps=reps)
+                                           if all((r["result"].get("extra") or {}).get("inference") for r in rs) else None),
             "heldout_normalised": heldout_estimates(profile, norm[:, 1:], reps=reps),
             # each mission group's own IQM (held-out missions), with CIs
             "groups": {g: stats.interval_estimates(norm[:, [j for j, n in enumerate(names) if j and groups[n] == g]], reps=reps)["iqm"]
@@ -260,7 +276,7 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         if not _is_fixed(agent):
             e["anytime"] = _anytime_entry(profile, agent, rs, names, ref, reps)
             grid = np.unique(np.linspace(0, profile.budget_of(agent), 21)[1:].round())
-            curves = np.array([_curve(r["result"]["history"], grid) for r in rs])
+            curves = np.array([_curve(cost_trace(r["result"]), grid) for r in rs])
             ok = ~np.isnan(curves).any(axis=0)
             e["curve"] = {"episodes": grid[ok].tolist(), **stats.curve_iqm(curves[:, ok], reps=min(reps, 1000))}
         entries.append(e)

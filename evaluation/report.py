@@ -37,6 +37,14 @@ def leaderboard_markdown(board: dict) -> str:
             f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
             f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} |"
         )
+    noisy = [e for e in board["entries"] if e.get("training_distribution_cost")]
+    if noisy:
+        lines += ["", "## The training distribution: what the delivered gains cost", "",
+                  "The training cost is noisy here: each run's reported cost is the inference value of what it delivers (its mean on "
+                  "100 fixed training draws; a gain search delivers the winner of a selection step on common draws, docs/harness.md), "
+                  "not its luckiest draw. The training-task column above is the nominal training step alone.", "",
+                  "| entry | training-distribution cost (IQM over runs) |", "| --- | --- |"]  # fmt: skip
+        lines += [f"| {e['entry']} | {_fmt(e['training_distribution_cost']['iqm'], 4)} |" for e in noisy]
     pr = board["protocol"]
     if pr.get("group_weights"):
         lines += ["", f"Ranking: {pr['ranking']}; each group's share of it: "
@@ -82,12 +90,15 @@ def leaderboard_markdown(board: dict) -> str:
                   f"Targets log-spaced from the median cost of random gains ({ft['random_median']:.4f}) to the best cost any run found "
                   f"({ft['best_found']:.4f}); {len(T)} in `leaderboard.json`, {len(pick)} here. ERT in episodes (COCO: unsuccessful runs count "
                   "with all the episodes they used; inf when no run reached it), successful runs in brackets. The runtime ECDF over all "
-                  "(run, target) pairs is `figures/ecdf.png`.", "",
-                  "| entry | " + " | ".join(f"cost <= {T[k]:.4f}" for k in pick) + " |", "| --- |" + " --- |" * len(pick)]  # fmt: skip
+                  "(run, target) pairs is `figures/ecdf.png`."
+                  + (" A run's cost here is, under this noisy training task, the inference value of what it would deliver at that budget "
+                     "(trace: inference), or, for the policy learners, its best sampled episode (trace: best seen, optimistic)."
+                     if any(d.get("trace") == "inference" for d in ft["entries"].values()) else ""), "",
+                  "| entry | trace | " + " | ".join(f"cost <= {T[k]:.4f}" for k in pick) + " |", "| --- | --- |" + " --- |" * len(pick)]  # fmt: skip
         order = [e["entry"] for e in board["entries"] if e["entry"] in ft["entries"]]
         for a in order:
             d = ft["entries"][a]
-            lines.append(f"| {a} | " + " | ".join(("inf" if not np.isfinite(d['ert'][k]) else f"{d['ert'][k]:.0f}") + f" ({d['successes'][k]}/{d['runs']})" for k in pick) + " |")
+            lines.append(f"| {a} | {d.get('trace', 'best seen')} | " + " | ".join(("inf" if not np.isfinite(d['ert'][k]) else f"{d['ert'][k]:.0f}") + f" ({d['successes'][k]}/{d['runs']})" for k in pick) + " |")
     names = [m["name"] for m in board["missions"]]
     lines += ["", "## Median cost per mission", "", "| entry | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for e in board["entries"]:

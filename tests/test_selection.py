@@ -162,3 +162,27 @@ def test_nevergrad_is_told_the_cost_is_noisy():
     assert nevergrad_ngopt(seed=0, budget=100).opt.parametrization.function.deterministic is True
     res = make_tuner("nevergrad").run(200, seed=0, env_kwargs=NOISY)
     assert res.extra["selection"]["candidates"][0]["source"] == "recommendation"
+
+
+def test_a_noisy_board_ranks_delivered_gains_by_their_inference_values(tmp_path):
+    """On a noisy profile the board's training-distribution column is the runs' inference values,
+    its ERT and curves follow the inference value of what each run would deliver at each budget,
+    and its anytime scores re-score that delivery, not the best draw seen."""
+    from evaluation.harness import run_profile
+    from evaluation.profile import Profile
+
+    prof = Profile(name="noisy", budget=200, seeds=[0], agents=["cmaes"], fixed=["paper"], workers=1, bootstrap_reps=100, train_env=dict(NOISY))
+    board = run_profile(prof, str(tmp_path), progress=False, figures=False)
+    res = __import__("json").loads((tmp_path / "runs" / "noisy" / "cmaes" / "seed-0" / "result.json").read_text())
+    cm = next(e for e in board["entries"] if e["entry"] == "cmaes")
+    assert cm["training_distribution_cost"]["iqm"]["value"] == res["cost"] == res["extra"]["inference"]["mean"]
+    trace = res["extra"]["inference_trace"]
+    assert [t["episodes"] for t in trace] == [100, 200] and trace[-1]["best_cost"] == res["cost"]
+    # at 100 episodes (no selection below 180) the run would deliver pycma's mean as it was then
+    snap = res["extra"]["anytime"]["100"]
+    assert snap["action"] == snap["recommended"][0] and snap["inference"] == trace[0]["best_cost"]
+    assert snap["inference"] == pytest.approx(_fresh_costs(np.array(snap["action"]), inference_seeds(), NOISY).mean(), rel=1e-12)
+    assert board["fixed_target"]["entries"]["cmaes"]["trace"] == "inference"
+    assert cm["curve"]["episodes"][-1] == 200
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert "## The training distribution: what the delivered gains cost" in md and "| cmaes | inference |" in md
