@@ -17,12 +17,11 @@ with lengths in m (leg i from base joint i to platform joint i, positive when it
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ROS2_PID_SCHEMA_COMMIT", "ros2_pid_parameters", "ros2_pid_yaml", "matlab_script", "SIGN_CONVENTION"]
+__all__ = ["ROS2_PID_SCHEMA_COMMIT", "ros2_pid_parameters", "ros2_pid_yaml", "matlab_script", "matlab_string", "SIGN_CONVENTION"]
 
 ROS2_PID_SCHEMA_COMMIT = "d7fa79acc37789c6da240f62c325dfe2891252f2"
 SIGN_CONVENTION = "force = Kp (L_ref - L) + Kd (dL_ref - dL): force in N (positive extends the leg), L the length of leg i (m) from base joint i to platform joint i"
@@ -62,6 +61,24 @@ def _one_line(s: Any) -> str:
     return "".join(c if c.isprintable() else " " for c in str(s))
 
 
+def matlab_string(s: Any) -> str:
+    """``s`` as a MATLAB/Octave char-array expression: printable runs in single quotes (a quote
+    doubled), every other character as ``char(N)``, concatenated in brackets when there is more
+    than one piece (``['it''s' char(10) 'ok']``); UTF-8 text stays as it is."""
+    pieces, run = [], []
+    for c in str(s):
+        if c.isprintable():
+            run.append("''" if c == "'" else c)
+            continue
+        if run:
+            pieces.append("'" + "".join(run) + "'")
+            run = []
+        pieces.append(f"char({ord(c)})")
+    if run or not pieces:
+        pieces.append("'" + "".join(run) + "'")
+    return pieces[0] if len(pieces) == 1 else "[" + " ".join(pieces) + "]"
+
+
 def _m(v: Any) -> str:
     a = np.asarray(v, float)
     if a.ndim == 0:
@@ -81,7 +98,7 @@ def matlab_script(gains: dict, machine, actuator=None, sensor=None) -> str:
     if gains.get("failure"):
         L += [f"% FAILED: the best rollout failed ({_one_line(gains['failure'])}); do not use these gains.", ""]
     L += [f"Kp = {_m(gains['kp'])};  % N/m, legs 1..6", f"Kd = {_m(gains['kd'])};  % N s/m", ""]
-    L += ["% the machine (stewart-gym machine file fields)", f"machine_name = {json.dumps(str(mo.name))};"]
+    L += ["% the machine (stewart-gym machine file fields)", f"machine_name = {matlab_string(mo.name)};"]
     for k in ("base_joints", "platform_joints", "lower_mass", "lower_com", "lower_inertia", "upper_mass", "upper_com", "upper_inertia",
               "platform_mass", "platform_inertia", "payload", "stroke", "gravity", "home"):  # fmt: skip
         L.append(f"{k} = {_m(getattr(mo, k))};")

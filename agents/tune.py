@@ -31,7 +31,8 @@ import os
 import sys
 import numpy as np
 
-from stewart_env.io import atomic_json, atomic_savefig, atomic_write, seed_arg
+from stewart_env.files import toml_string
+from stewart_env.io import atomic_json, atomic_savefig, atomic_write, markdown_text, plot_text, seed_arg
 
 
 __all__ = ["tune", "robust_tasks", "write_report", "main"]
@@ -150,11 +151,6 @@ def tune(
     return gains
 
 
-def _toml_string(v: str) -> str:
-    """``v`` as a TOML basic string (every control character escaped), so any machine name parses."""
-    return json.dumps(str(v), ensure_ascii=False)
-
-
 def _comment(v: str) -> str:
     """``v`` fit for a one-line TOML comment: control characters (a newline would end the comment
     and leave the rest as TOML) written as escapes."""
@@ -176,9 +172,9 @@ def gains_toml(g: dict) -> str:
     ]
     if g.get("failure"):
         lines.append(f"# FAILED: the best rollout failed ({_comment(g['failure'])}); do not use these gains on a machine.")
-    lines += [f"machine = {_toml_string(g['machine'])}", f"agent = {_toml_string(g['agent'])}", f"cost = {float(g['cost'])!r}"]
+    lines += [f"machine = {toml_string(g['machine'])}", f"agent = {toml_string(g['agent'])}", f"cost = {float(g['cost'])!r}"]
     if g.get("failure"):
-        lines.append(f"failure = {_toml_string(g['failure'])}")
+        lines.append(f"failure = {toml_string(g['failure'])}")
     for i, (kp, kd) in enumerate(zip(g["kp"], g["kd"]), start=1):
         lines += ["", "[[leg]]", f"index = {i}", f"kp = {float(kp)!r}", f"kd = {float(kd)!r}"]
     return "\n".join(lines) + "\n"
@@ -264,7 +260,7 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
             if i >= 3:
                 ax.set_xlabel("t (s)")
         axes[0, 0].legend(fontsize=8)
-        fig.suptitle(f"{machine.name}: step response of every leg (cost {step_info['cost']:.4f})")
+        fig.suptitle(f"{plot_text(machine.name)}: step response of every leg (cost {step_info['cost']:.4f})")
         fig.tight_layout()
         atomic_savefig(fig, os.path.join(fig_dir, "step_response.png"), dpi=110)
         plt.close(fig)
@@ -310,20 +306,20 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
         plt.close("all")
 
     lim = "ideal (no limit)" if limit is None else f"{limit:.6g} N"
-    L = [f"# Gains for {machine.name}", ""]
+    L = [f"# Gains for {markdown_text(machine.name)}", ""]
     fail = gains.get("failure") or step_info.get("failure")
     if fail:  # the report leads with it: these gains are not fit for a controller
-        L += [f"> **FAILED: the best rollout of the tuning failed ({fail}).** The gains below did not complete the task; "
+        L += [f"> **FAILED: the best rollout of the tuning failed ({markdown_text(fail)}).** The gains below did not complete the task; "
               "the cost is the failure penalty, not a measure of the response. Do not put them on a machine: widen the gain box, "
               "check the machine file (masses, force limit, time scale) or raise the budget.", ""]  # fmt: skip
     if machine.description:
-        L += [machine.description + ".", ""]
+        L += [markdown_text(machine.description) + ".", ""]
     L += [f"Tuned by `{gains['agent']}` (seed {gains['seed']}, {gains['episodes_used']} episodes of {gains['budget']}) on "
           f"{'the robust task set (nominal step and circle, without payload and at half the payload range)' if len(gains['tasks']) > 1 else 'the nominal step'}; "
           f"{gains['objective']}: **{gains['cost']:.6g}**."
           + (f" Task arguments: `{json.dumps(gains['env_kwargs'])}`." if gains.get("env_kwargs") else ""), ""]  # fmt: skip
     L += ["## The machine", "", "| parameter | value |", "| --- | --- |"]
-    L += [f"| {k} | {v} |" for k, v in machine.summary() if k not in ("actuator", "sensor", "control period (s)")]
+    L += [f"| {k} | {markdown_text(v)} |" for k, v in machine.summary() if k not in ("actuator", "sensor", "control period (s)")]
     # what the tuning and this report ran: the machine file's tables, a preset's, or arguments
     tk = step_env.task
     src = tk.sources
@@ -334,9 +330,9 @@ def write_report(machine, spec: str, gains: dict, out: str, *, figures: bool = T
           f"| sensor (the task's{frm('sensor')}) | {'ideal' if tk.sensor.ideal else _fields(tk.sensor.to_dict())} |",
           f"| control period (s{frm('control_period')}) | {'continuous' if tk.control_period is None else f'{tk.control_period:g}'} |"]  # fmt: skip
     if machine.path:
-        L += [f"| file | `{machine.path}` |"]
+        L += [f"| file | {markdown_text(machine.path)} |"]
     if machine.source:
-        L += ["", f"Source: {machine.source}"]
+        L += ["", f"Source: {markdown_text(machine.source)}"]
     L += ["", "## Gains", "", "| leg | Kp (N/m) | Kd (N s/m) |", "| --- | --- | --- |"]
     L += [f"| {i + 1} | {kp[i]:.6g} | {kd[i]:.6g} |" for i in range(6)]
     L += ["", "The same gains as a controller snippet: `gains.toml`; as a ros2_control `pid_controller` parameter file: `gains.yaml`; "

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from stewart_env.io import atomic_savefig
+from stewart_env.io import atomic_savefig, plot_text
 
 __all__ = ["leaderboard_figures", "circle_figures", "best_learner_gains"]
 
@@ -56,15 +56,17 @@ def circle_figures(
     fig, ax = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
     for k, (lab, tr) in enumerate(trs.items()):
         ax[0, k].plot(tr.t, tr.L_ref, "k--", lw=0.8)
-        ax[0, k].plot(tr.t, tr.L, lw=1)
-        ax[0, k].set(title=f"Fig. 8: leg lengths, {lab}", xlabel="t (s)", ylabel="L (m)")
+        lines = ax[0, k].plot(tr.t, tr.L, lw=1)
+        ax[0, k].set(title=f"Fig. 8: leg lengths, {plot_text(lab)}", xlabel="t (s)", ylabel="L (m)")
+        ax[0, k].legend(lines + ax[0, k].lines[:1], [f"leg {i + 1}" for i in range(len(lines))] + ["reference"], fontsize=7, ncol=2)
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(out, f"fig8_leg_lengths{tag}.png"), dpi=110)
     plt.close(fig)
     fig, ax = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
     for k, (lab, tr) in enumerate(trs.items()):
-        ax[0, k].plot(tr.t, tr.F / 1e3, lw=1)
-        ax[0, k].set(title=f"Fig. 9: actuator forces, {lab}", xlabel="t (s)", ylabel="F (kN)")
+        lines = ax[0, k].plot(tr.t, tr.F / 1e3, lw=1)
+        ax[0, k].set(title=f"Fig. 9: actuator forces, {plot_text(lab)}", xlabel="t (s)", ylabel="F (kN)")
+        ax[0, k].legend(lines, [f"leg {i + 1}" for i in range(len(lines))], fontsize=7, ncol=2)
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(out, f"fig9_forces{tag}.png"), dpi=110)
     plt.close(fig)
@@ -74,7 +76,7 @@ def circle_figures(
         e = tr.task_error[:, :3]
         for c, name in enumerate("xyz"):
             ax[0, k].plot(tr.t, 1e3 * e[:, c], lw=1, label=name)
-        ax[0, k].set(title=f"Fig. 10: task-space error, {lab}", xlabel="t (s)", ylabel="error (mm)")
+        ax[0, k].set(title=f"Fig. 10: task-space error, {plot_text(lab)}", xlabel="t (s)", ylabel="error (mm)")
         ax[0, k].legend()
         errs[lab] = {"max_position_error_m": float(tr.position_error.max()), "max_xy_error_m": float(np.linalg.norm(e[:, :2], axis=1).max())}
     fig.tight_layout()
@@ -103,13 +105,16 @@ def leaderboard_figures(board: dict, out: str) -> None:
             continue
         x = np.array(c["episodes"])
         st = _style(board, e["entry"])
-        ax.plot(x, c["iqm"], label=e["entry"], **st)
+        ax.plot(x, c["iqm"], label=plot_text(e["entry"]), **st)
         ax.fill_between(x, c["ci_low"], c["ci_high"], alpha=0.15, color=st["color"])
     for e in board["entries"]:
         if e["kind"] == "fixed":
             ax.axhline(e["training_cost"]["iqm"]["value"], ls=":", lw=1, color="0.4")
-            ax.text(ax.get_xlim()[1] if ax.lines else 1, e["training_cost"]["iqm"]["value"], f" {e['entry']}", fontsize=7, va="center")
-    ax.set(xlabel="episodes", ylabel="best cost so far (IQM over seeds, 95 % CI)", title="Sample efficiency on the training task", yscale="log")
+            ax.text(ax.get_xlim()[1] if ax.lines else 1, e["training_cost"]["iqm"]["value"], f" {plot_text(e['entry'])}", fontsize=7, va="center")
+    noisy = any(e.get("training_distribution_cost") for e in board["entries"])
+    ylabel = ("cost of what it would deliver (inference value; IQM over seeds, 95 % CI)" if noisy
+              else "best cost so far (IQM over seeds, 95 % CI)")  # fmt: skip
+    ax.set(xlabel="episodes", ylabel=ylabel, title="Sample efficiency on the training task", yscale="log")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(out, "sample_efficiency.png"), dpi=110)
@@ -122,7 +127,7 @@ def leaderboard_figures(board: dict, out: str) -> None:
         for e in board["entries"]:
             d = ft["entries"].get(e["entry"])
             if d is not None:
-                ax.step(x, d["ecdf"], where="post", label=e["entry"], **_style(board, e["entry"]))
+                ax.step(x, d["ecdf"], where="post", label=plot_text(e["entry"]), **_style(board, e["entry"]))
         ax.set(xscale="log", xlabel="episodes", ylabel="fraction of (run, target) pairs reached", ylim=(0, 1.02),
                title=f"Runtime ECDF, {len(ft['targets'])} targets from {ft['random_median']:.3f} to {ft['best_found']:.3f}")
         ax.legend(fontsize=7)
@@ -135,7 +140,7 @@ def leaderboard_figures(board: dict, out: str) -> None:
     y = np.arange(len(names))
     for k, e in enumerate(board["entries"]):
         vals = [e["per_mission"][n]["normalised_cost"] for n in names]
-        ax.scatter(vals, y + 0.08 * (k - len(board["entries"]) / 2), s=18, label=e["entry"], color=plt.get_cmap("tab20")((2 * k) % 20 + (k // 10) % 2),
+        ax.scatter(vals, y + 0.08 * (k - len(board["entries"]) / 2), s=18, label=plot_text(e["entry"]), color=plt.get_cmap("tab20")((2 * k) % 20 + (k // 10) % 2),
                    marker="o" if k < 20 else "s")  # fmt: skip
     ax.axvline(1.0, color="k", lw=0.8, ls="--")
     ax.set_yticks(y, names, fontsize=8)
@@ -161,7 +166,7 @@ def leaderboard_figures(board: dict, out: str) -> None:
            if m["group"] == "circle" and not m["env_kwargs"].get("gravity_compensation")]  # fmt: skip
     fig, ax = plt.subplots(figsize=(6, 4))
     for e in board["entries"]:
-        ax.plot([p for _, p in pay], [1e3 * e["per_mission"][n]["task_error_max"] for n, _ in pay], "o-", label=e["entry"])
+        ax.plot([p for _, p in pay], [1e3 * e["per_mission"][n]["task_error_max"] for n, _ in pay], "o-", label=plot_text(e["entry"]))
     ax.set(xlabel="payload (kg)", ylabel="max task-space error on the circle (mm)", title="Fig. 11: tracking accuracy vs payload")
     ax.legend(fontsize=7)
     fig.tight_layout()

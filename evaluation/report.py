@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from stewart_env.io import atomic_json, atomic_write
+from stewart_env.io import markdown_text as _t
 
 from .suite import METRICS
 
@@ -18,7 +19,7 @@ def _fmt(ie: dict, digits: int = 3) -> str:
 def leaderboard_markdown(board: dict) -> str:
     p = board["profile"]
     lines = [
-        f"# Leaderboard: profile `{p['name']}`, machine `{(board.get('machine') or {}).get('name', 'table1')}`",
+        f"# Leaderboard: profile {_t(p['name'])}, machine {_t((board.get('machine') or {}).get('name', 'table1'))}",
         "",
         f"Budget {p['budget']} episodes per run on the training task ({board['protocol']['training_task']}), seeds {p['seeds']}; "
         f"every entry scored on {len(board['missions']) - 1} held-out missions (suite `{p.get('suite', 'paper')}`). "
@@ -33,7 +34,7 @@ def leaderboard_markdown(board: dict) -> str:
     for e in board["entries"]:
         h = e["heldout_normalised"]
         lines.append(
-            f"| {e['rank']} | {e['entry']} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} | {_fmt(h['median'])} | {_fmt(h['mean'])} | "
+            f"| {e['rank']} | {_t(e['entry'])} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} | {_fmt(h['median'])} | {_fmt(h['mean'])} | "
             f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
             f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} |"
         )
@@ -44,7 +45,7 @@ def leaderboard_markdown(board: dict) -> str:
                   "100 fixed training draws; a gain search delivers the winner of a selection step on common draws, docs/harness.md), "
                   "not its luckiest draw. The training-task column above is the nominal training step alone.", "",
                   "| entry | training-distribution cost (IQM over runs) |", "| --- | --- |"]  # fmt: skip
-        lines += [f"| {e['entry']} | {_fmt(e['training_distribution_cost']['iqm'], 4)} |" for e in noisy]
+        lines += [f"| {_t(e['entry'])} | {_fmt(e['training_distribution_cost']['iqm'], 4)} |" for e in noisy]
     pr = board["protocol"]
     if pr.get("group_weights"):
         lines += ["", f"Ranking: {pr['ranking']}; each group's share of it: "
@@ -61,11 +62,11 @@ def leaderboard_markdown(board: dict) -> str:
         for e in board["entries"]:
             g = e.get("groups") or {}
             sag = e.get("static_sag")
-            lines.append(f"| {e['entry']} | " + " | ".join(_fmt(g[n]) if n in g else "-" for n in gnames) + f" | {'-' if sag is None else f'{sag:.4f}'} |")
+            lines.append(f"| {_t(e['entry'])} | " + " | ".join(_fmt(g[n]) if n in g else "-" for n in gnames) + f" | {'-' if sag is None else f'{sag:.4f}'} |")
     own = [e for e in board["entries"] if e["kind"] == "learner" and e.get("budget", p["budget"]) != p["budget"]]
     if own:
         lines += ["", "Entries run at their own budget (`agent_config.<entry>.budget`), compare them at that budget in the anytime table: "
-                  + ", ".join(f"`{e['entry']}` {e['budget']} episodes" for e in own) + "."]
+                  + ", ".join(f"{_t(e['entry'])} {e['budget']} episodes" for e in own) + "."]
     lines += ["", "Overhead: wall time not spent simulating (the tuner's own computation and the run's bookkeeping); "
               "simulated: episodes x the training task's horizon."]
     top = board["probability_of_improvement"]["top"]
@@ -81,7 +82,7 @@ def leaderboard_markdown(board: dict) -> str:
             if e["kind"] != "learner":
                 continue
             a = e.get("anytime") or {}
-            lines.append(f"| {e['entry']} | " + " | ".join(_fmt(a[str(m)]) if str(m) in a else "-" for m in marks) + " |")
+            lines.append(f"| {_t(e['entry'])} | " + " | ".join(_fmt(a[str(m)]) if str(m) in a else "-" for m in marks) + " |")
     ft = board.get("fixed_target") or {}
     if ft:
         T = ft["targets"]
@@ -98,19 +99,19 @@ def leaderboard_markdown(board: dict) -> str:
         order = [e["entry"] for e in board["entries"] if e["entry"] in ft["entries"]]
         for a in order:
             d = ft["entries"][a]
-            lines.append(f"| {a} | {d.get('trace', 'best seen')} | " + " | ".join(("inf" if not np.isfinite(d['ert'][k]) else f"{d['ert'][k]:.0f}") + f" ({d['successes'][k]}/{d['runs']})" for k in pick) + " |")
+            lines.append(f"| {_t(a)} | {d.get('trace', 'best seen')} | " + " | ".join(("inf" if not np.isfinite(d['ert'][k]) else f"{d['ert'][k]:.0f}") + f" ({d['successes'][k]}/{d['runs']})" for k in pick) + " |")
     names = [m["name"] for m in board["missions"]]
     lines += ["", "## Median cost per mission", "", "| entry | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for e in board["entries"]:
-        lines.append(f"| {e['entry']} | " + " | ".join(f"{e['per_mission'][n]['cost']:.4f}" for n in names) + " |")
+        lines.append(f"| {_t(e['entry'])} | " + " | ".join(f"{e['per_mission'][n]['cost']:.4f}" for n in names) + " |")
     lines += ["", "## Median step metrics on the training task", "", "| entry | settling time (s) | overshoot (%) | steady-state error (mm) | peak force (kN) |", "| --- | --- | --- | --- | --- |"]
     for e in board["entries"]:
         m = e["per_mission"][names[0]]
-        lines.append(f"| {e['entry']} | {m['settling_time']:.4f} | {100 * m['overshoot']:.2f} | {1e3 * m['steady_state_error']:.3f} | {m['peak_force'] / 1e3:.1f} |")
+        lines.append(f"| {_t(e['entry'])} | {m['settling_time']:.4f} | {100 * m['overshoot']:.2f} | {1e3 * m['steady_state_error']:.3f} | {m['peak_force'] / 1e3:.1f} |")
     circ = [n for n in names if n.startswith("circle")]
     lines += ["", "## Circle (eq. 17): median task-space error", "", "| entry | " + " | ".join(f"{n} max (mm)" for n in circ) + " |", "| --- |" + " --- |" * len(circ)]
     for e in board["entries"]:
-        lines.append(f"| {e['entry']} | " + " | ".join(f"{1e3 * e['per_mission'][n]['task_error_max']:.4f}" for n in circ) + " |")
+        lines.append(f"| {_t(e['entry'])} | " + " | ".join(f"{1e3 * e['per_mission'][n]['task_error_max']:.4f}" for n in circ) + " |")
     v = board["versions"]
     lines += ["", "Figures: `figures/`. Everything (per-seed scores, the profile, package versions): `leaderboard.json`, `leaderboard.csv`.",
               "", "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val) + "."]

@@ -51,8 +51,7 @@ def find_boards(results: str) -> list[dict]:
         rel = p.parent.relative_to(root)
         if "runs" in rel.parts or "site" in rel.parts[:1]:
             continue
-        with open(p) as f:
-            board = json.load(f)
+        board = _read_board(p)
         prof = board.get("profile") or {}
         train = prof.get("train_env") or {}
         track = "realistic" if prof.get("suite") == "realistic" or train.get("preset") == "realistic" else "paper"
@@ -66,6 +65,34 @@ def find_boards(results: str) -> list[dict]:
                       "order": (0 if str(rel) == "." else 1 if track == "realistic" else 2, slug)})  # fmt: skip
     found.sort(key=lambda b: b["order"])
     return found
+
+
+#: what a board page reads from its leaderboard.json: key -> (JSON type, what it is)
+BOARD_KEYS = {"profile": (dict, "the profile"), "protocol": (dict, "the protocol"), "missions": (list, "the missions"),
+              "entries": (list, "the ranked entries"), "runs": (list, "every (run, mission) score")}  # fmt: skip
+ENTRY_KEYS = ("entry", "rank", "kind", "heldout_normalised", "training_cost")
+
+
+def _read_board(path: Path) -> dict:
+    """A board's JSON, refused with a ValueError naming the file and what is missing or wrong
+    unless it holds what a board page reads (an object with a profile, the protocol, the
+    missions, the entries and the runs)."""
+    try:
+        with open(path) as f:
+            board = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a readable leaderboard.json ({type(e).__name__}: {e})") from None
+    if not isinstance(board, dict):
+        raise ValueError(f"{path}: not a leaderboard: expected a JSON object, got a {type(board).__name__}")
+    for key, (typ, what) in BOARD_KEYS.items():
+        if not isinstance(board.get(key), typ):
+            got = "missing" if key not in board else f"a {type(board[key]).__name__}"
+            raise ValueError(f"{path}: not a complete leaderboard: {key!r} ({what}) must be a JSON {'object' if typ is dict else 'array'}, got {got}")
+    for i, e in enumerate(board["entries"]):
+        missing = [k for k in ENTRY_KEYS if not isinstance(e, dict) or k not in e]
+        if missing:
+            raise ValueError(f"{path}: entries[{i}] lacks {missing}")
+    return board
 
 
 def find_tunes(results: str) -> list[dict]:
@@ -144,9 +171,24 @@ CIs: {html.escape(pr.get("ci", ""))}. Click a column to sort, a row for its runs
 
 
 def _markdown(text: str) -> str:
+    """A report's Markdown as HTML with no raw HTML passed through (tags in the text are shown as
+    text: a machine name cannot add a script) and no link or image to a script URL."""
     import markdown
+    from markdown.treeprocessors import Treeprocessor
 
-    return markdown.markdown(text, extensions=["tables", "fenced_code"])
+    class SafeLinks(Treeprocessor):
+        def run(self, root):
+            for el in root.iter():
+                for attr in ("href", "src"):
+                    v = el.get(attr)
+                    if v is not None and ":" in v.split("/")[0] and not v.lower().startswith(("http:", "https:", "mailto:")):
+                        del el.attrib[attr]  # javascript:, data:, vbscript: ... (relative links have no scheme)
+
+    md = markdown.Markdown(extensions=["tables", "fenced_code"])
+    md.preprocessors.deregister("html_block")
+    md.inlinePatterns.deregister("html")
+    md.treeprocessors.register(SafeLinks(md), "safe_links", 0)
+    return md.convert(text)
 
 
 def _tune_body(t: dict, out: Path) -> str:

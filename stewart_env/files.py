@@ -51,6 +51,21 @@ def check_format(d: Mapping[str, Any], where: str) -> None:
         raise MachineFileError(f"{where}: format must be {FORMAT}, got {fmt!r}" + (" (missing)" if fmt is None else ""))
 
 
+#: TOML's short escapes; every other control character (U+0000 to U+001F, U+007F) is \uXXXX
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def toml_string(v: Any) -> str:
+    """``v`` as a TOML basic string: backslash, quote and every control character escaped (TOML
+    1.0 allows none of U+0000 to U+001F or U+007F unescaped), other characters as they are, so
+    any name reads back the same with ``tomllib``."""
+    out = []
+    for c in str(v):
+        e = _TOML_ESCAPES.get(c)
+        out.append(e if e is not None else f"\\u{ord(c):04X}" if ord(c) < 0x20 or ord(c) == 0x7F else c)
+    return '"' + "".join(out) + '"'
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -62,7 +77,7 @@ def _toml_value(v: Any) -> str:
             raise ValueError(f"TOML machine files hold finite numbers only, got {f!r}")
         return repr(f)  # shortest repr: reads back to the same double
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return toml_string(v)
     if isinstance(v, (list, tuple, np.ndarray)):
         items = [_toml_value(x) for x in v]
         if items and isinstance(v[0], (list, tuple, np.ndarray)):

@@ -11,7 +11,24 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "atomic_json", "atomic_savefig", "json_safe", "dir_lock", "LockedError", "seed_arg"]
+__all__ = ["atomic_write", "atomic_json", "atomic_savefig", "json_safe", "dir_lock", "LockedError", "seed_arg", "markdown_text", "plot_text"]
+
+#: what a name needs in Markdown to stay text: HTML's specials as entities (python-markdown and
+#: CommonMark pass raw HTML through, and python-markdown has no backslash escape for "<"), the
+#: table separator as an entity, emphasis, code and link marks backslash-escaped
+_MD = {"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "&#124;", "\\": "\\\\", "`": "\\`", "*": "\\*", "_": "\\_", "[": "\\[", "]": "\\]", "#": "\\#"}
+
+
+def markdown_text(s: Any) -> str:
+    """``s`` as literal Markdown text on one line (a report's name, description or path): no raw
+    HTML, no table cell break, no emphasis or link; control characters as spaces."""
+    return "".join(_MD.get(c, c if c.isprintable() else " ") for c in str(s))
+
+
+def plot_text(s: Any) -> str:
+    """``s`` as literal matplotlib text: a ``$`` escaped (it starts mathtext, whose parser fails
+    on text that is not math), control characters as spaces."""
+    return "".join("\\$" if c == "$" else c if c.isprintable() else " " for c in str(s))
 
 
 def atomic_write(path: str, data: bytes) -> None:
