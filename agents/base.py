@@ -26,6 +26,16 @@ class TunerError(RuntimeError):
 
 #: budgets (episodes) at which a run keeps what it would deliver then, for the anytime scores
 ANYTIME_BUDGETS = (100, 300, 1000, 3000)
+#: the largest budget a run takes: 10 million episodes, about 13 hours of simulation for the
+#: fastest tuner on two cores (the paper's protocol is 3000); a larger one is a typo (1e30)
+MAX_BUDGET = 10_000_000
+
+
+def check_budget(budget: object, what: str = "budget") -> int:
+    """``budget`` as an int in 1..MAX_BUDGET, else ValueError naming ``what`` and the value."""
+    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or not 1 <= budget <= MAX_BUDGET:
+        raise ValueError(f"{what} must be a whole number of episodes from 1 to {MAX_BUDGET:,}, got {budget!r}")
+    return int(budget)
 
 
 @dataclass
@@ -262,9 +272,7 @@ class Tuner:
         the episodes already used, a missing checkpoint, and an unreadable one, naming the file.
         ``stop_after`` (iterations) interrupts the run on purpose, for tests. ``tasks`` tunes on
         a set of tasks at once (:class:`~agents.evaluator.Evaluator`)."""
-        budget = int(budget)
-        if budget < 1:
-            raise ValueError(f"budget must be >= 1 episode, got {budget}")
+        budget = check_budget(budget)
         if tasks is not None and not self.supports_tasks:
             raise ValueError(f"{self.name} drives its environment itself and cannot tune on a set of tasks; use ga, cmaes or random")
         if penalty is not None and not self.supports_tasks:

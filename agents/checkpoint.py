@@ -6,15 +6,18 @@ A checkpoint is one file, written atomically after every iteration, in two parts
    (agent, seed, environment arguments, task set, options), every field of the
    :class:`~agents.base.RunState` that is plain data (episodes, best cost and action, history,
    anytime snapshots, times), written losslessly (arrays with their dtype, floats with ``repr``,
-   non-finite floats and non-string keys tagged), and the SHA-256 digest of the second part;
+   non-finite floats and non-string keys tagged), and a SHA-256 digest of the rest of the header
+   and the second part together;
 2. the pickled state of the algorithm itself (``RunState.algo``, a batch in flight, and any field
    that is not plain data): a pycma strategy, an Optuna study, an SB3 run record, a plugin's
    ask/tell object. These libraries offer no data-only format that resumes exactly.
 
 :func:`read_header` parses only the first part; the run checks its identity against the header
 before anything is unpickled, and :func:`load_state` unpickles the second part only when its
-digest is the one written at save time. The digest catches a damaged or edited file and a file
-put together from two runs; it does not make an untrusted file safe: **a run directory is
+digest is the one written at save time. Both refuse a file whose digest does not match: an edited
+header (a best cost changed by one digit) is refused like an edited pickle. The digest catches a
+damaged or edited file and a file put together from two runs; it does not make an untrusted file
+safe: **a run directory is
 trusted** like a Python file is (unpickling runs code), so resume only runs that you or your
 own jobs wrote.
 """
@@ -34,7 +37,8 @@ from stewart_env.io import atomic_write
 
 __all__ = ["FORMAT", "MAGIC", "CheckpointError", "encode", "decode", "save", "read_header", "load_state"]
 
-FORMAT = 2
+#: 3: the digest covers the header too (format 2's covered the pickled part only)
+FORMAT = 3
 MAGIC = b"stewart-gym checkpoint\n"
 #: RunState fields always kept in the pickled part (the algorithm's own objects)
 PICKLED_FIELDS = ("algo", "pending")
@@ -114,9 +118,16 @@ def save(path: str, identity: dict, state: Any) -> None:
         except TypeError:
             pickled[f.name] = v
     blob = pickle.dumps(pickled, protocol=pickle.HIGHEST_PROTOCOL)
-    header = {"format": FORMAT, "identity": encode(identity), "state": data, "pickled": sorted(pickled), "sha256": hashlib.sha256(blob).hexdigest()}
+    header = {"format": FORMAT, "identity": encode(identity), "state": data, "pickled": sorted(pickled)}
+    header["sha256"] = _digest(header, blob)
     line = json.dumps(header, allow_nan=False, separators=(",", ":")).encode()
     atomic_write(path, MAGIC + line + b"\n" + blob)
+
+
+def _digest(header: dict, blob: bytes) -> str:
+    """SHA-256 of the header (less its digest, in its written form) and the pickled part."""
+    rest = {k: v for k, v in header.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(rest, allow_nan=False, separators=(",", ":")).encode() + b"\n" + blob).hexdigest()
 
 
 def _split(path: str) -> tuple[dict, bytes]:
@@ -137,7 +148,17 @@ def _split(path: str) -> tuple[dict, bytes]:
         raise CheckpointError(f"checkpoint {path} is unreadable: its header is not valid JSON ({e}); delete it or start the run again with overwrite") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT or not isinstance(header.get("sha256"), str):
         raise CheckpointError(f"checkpoint {path} is unreadable: its header is not a format-{FORMAT} checkpoint header; delete it or start the run again with overwrite")
-    return header, raw[end + 1 :]
+    blob = raw[end + 1 :]
+    try:
+        ok = _digest(header, blob) == header["sha256"]
+    except ValueError:  # a non-finite float put into the header
+        ok = False
+    if not ok:
+        raise CheckpointError(
+            f"checkpoint {path} is unreadable: its digest differs from the one recorded at save time (the header or the pickled "
+            "state was changed or damaged); nothing in it was unpickled; delete it or start the run again with overwrite"
+        )
+    return header, blob
 
 
 def read_header(path: str) -> dict:
@@ -150,12 +171,7 @@ def read_header(path: str) -> dict:
 def load_state(path: str, state_cls: type) -> Any:
     """The RunState saved at ``path``: the pickled part is loaded only after its SHA-256 digest
     matches the header's (the one written at save time)."""
-    header, blob = _split(path)
-    if hashlib.sha256(blob).hexdigest() != header["sha256"]:
-        raise CheckpointError(
-            f"checkpoint {path} is unreadable: the digest of its pickled state differs from the one its header recorded at save time "
-            "(the file was changed or damaged); nothing in it was unpickled; delete it or start the run again with overwrite"
-        )
+    header, blob = _split(path)  # the digest of the header and the pickled part checked
     try:
         pickled = pickle.loads(blob)
     except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError, ValueError) as e:

@@ -18,6 +18,7 @@ from typing import Any
 
 from stewart_env.io import seed_arg
 
+from .base import check_budget
 from .run import EXIT_FAILED_RUN, RUN_FILES, _load_config, cli_call, load_config, make_tuner, run_agent  # noqa: F401 (re-exported)
 
 def __getattr__(name: str):
@@ -58,8 +59,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--env-kwargs is not valid JSON: {e}")
     if not isinstance(env_kwargs, dict):
         ap.error("--env-kwargs must be a JSON object")
-    if a.budget < 1:
-        ap.error(f"--budget must be >= 1, got {a.budget}")
+    try:
+        check_budget(a.budget, "--budget")
+    except ValueError as e:
+        ap.error(str(e))
+    if not a.out.strip():
+        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
     if a.machine is not None:

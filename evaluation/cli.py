@@ -35,8 +35,15 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
-    if a.budget is not None and a.budget < 1:
-        ap.error(f"--budget must be >= 1, got {a.budget}")
+    if a.budget is not None:
+        from agents.base import check_budget
+
+        try:
+            check_budget(a.budget, "--budget")
+        except ValueError as e:
+            ap.error(str(e))
+    if a.out is not None and not a.out.strip():
+        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
     from agents.run import cli_call
 
     from .harness import JobFailed, load_profile, run_profile

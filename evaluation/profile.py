@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.resources
 import os
+import re
 from dataclasses import MISSING, dataclass, field, fields
 
 
@@ -18,6 +19,8 @@ from .suite import SUITES
 
 #: the shipped profiles (package data, read through importlib.resources)
 PROFILE_DIR = importlib.resources.files("evaluation").joinpath("profiles")
+#: a profile's name names folders (results/<name>/, runs/<name>/): a name, never a path
+PROFILE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]*"
 def _spec(name: str):
     from agents import registry
 
@@ -63,8 +66,15 @@ class Profile:
     machine: str | None = None
 
     def __post_init__(self) -> None:
-        if int(self.budget) < 1:
-            raise ValueError(f"profile {self.name}: budget must be >= 1, got {self.budget}")
+        from agents.base import check_budget
+
+        if not isinstance(self.name, str) or not re.fullmatch(PROFILE_NAME, self.name):
+            raise ValueError(f"profile name must be a name of letters, digits, '.', '_' and '-' starting with a letter or digit "
+                             f"(it names the runs' and the board's folders), got {self.name!r}")  # fmt: skip
+        try:
+            check_budget(self.budget)
+        except ValueError as e:
+            raise ValueError(f"profile {self.name}: {e}") from None
         if not self.seeds:
             raise ValueError(f"profile {self.name}: give at least one seed")
         from agents import registry
@@ -98,9 +108,13 @@ class Profile:
     def budget_of(self, agent: str) -> int:
         """An entry's budget: the profile's, or its own ``budget`` in ``agent_config`` (for a tuner
         whose cost per episode grows with the episodes, such as Gaussian-process BO)."""
+        from agents.base import check_budget
+
         b = (self.agent_config.get(agent) or {}).get("budget", self.budget)
-        if isinstance(b, bool) or not isinstance(b, int) or b < 1:
-            raise ValueError(f"profile {self.name}: agent_config.{agent}.budget must be an integer >= 1, got {b!r}")
+        try:
+            check_budget(b)
+        except ValueError as e:
+            raise ValueError(f"profile {self.name}: agent_config.{agent}.budget: {e}") from None
         return min(b, self.budget)  # never above the profile's (a smaller --budget caps it too)
 
     def config_of(self, agent: str) -> dict:

@@ -345,11 +345,12 @@ def test_a_crafted_checkpoint_runs_no_code_before_its_identity_and_digest_are_ch
     evil = pickle.dumps({"algo": _Marker(str(marker)), "pending": None})
     # 1. an old-format checkpoint (a bare pickle) is refused without loading it
     path.write_bytes(evil)
-    with pytest.raises(ValueError, match="not a stewart-gym checkpoint of format 2"):
+    with pytest.raises(ValueError, match=f"not a stewart-gym checkpoint of format {ck.FORMAT}"):
         run_agent("random", 20, 0, str(out), resume=True, progress=False)
-    # 2. a header of another run: refused on the identity, nothing unpickled
-    header = {"format": 2, "identity": ck.encode({"agent": "random", "seed": 7, "env_kwargs": {}, "tasks": None, "config": {"batch": 100}}),
-              "state": {}, "pickled": ["algo", "pending"], "sha256": __import__("hashlib").sha256(evil).hexdigest()}  # fmt: skip
+    # 2. a header of another run (with a digest that matches it): refused on the identity, nothing unpickled
+    header = {"format": ck.FORMAT, "identity": ck.encode({"agent": "random", "seed": 7, "env_kwargs": {}, "tasks": None, "config": {"batch": 100}}),
+              "state": {}, "pickled": ["algo", "pending"]}  # fmt: skip
+    header["sha256"] = ck._digest(header, evil)
     path.write_bytes(ck.MAGIC + json.dumps(header).encode() + b"\n" + evil)
     with pytest.raises(ValueError, match="belongs to another run configuration; seed: checkpoint 7, now 0"):
         run_agent("random", 20, 0, str(out), resume=True, progress=False)
@@ -357,9 +358,20 @@ def test_a_crafted_checkpoint_runs_no_code_before_its_identity_and_digest_are_ch
     header["identity"] = ck.encode({"agent": "random", "seed": 0, "env_kwargs": {}, "tasks": None, "config": {"batch": 100}})
     header["sha256"] = "0" * 64
     path.write_bytes(ck.MAGIC + json.dumps(header).encode() + b"\n" + evil)
-    with pytest.raises(ValueError, match="digest of its pickled state differs"):
+    with pytest.raises(ValueError, match="its digest differs from the one recorded at save time"):
         run_agent("random", 20, 0, str(out), resume=True, progress=False)
     assert not marker.exists()
+    # 4. a real checkpoint whose header was edited (one digit of the best cost): refused like an edited pickle
+    run_agent("random", 10, 0, str(out), overwrite=True, progress=False)
+    raw = path.read_bytes()
+    end = raw.index(b"\n", len(ck.MAGIC))
+    h = json.loads(raw[len(ck.MAGIC) : end])
+    h["state"]["best_cost"] = float(h["state"]["best_cost"]) - 0.05
+    path.write_bytes(ck.MAGIC + json.dumps(h, separators=(",", ":")).encode() + raw[end:])
+    for call in (lambda: ck.read_header(str(path)), lambda: ck.load_state(str(path), RunState),
+                 lambda: run_agent("random", 20, 0, str(out), resume=True, progress=False)):  # fmt: skip
+        with pytest.raises(ValueError, match="its digest differs"):
+            call()
     # the run's own state is data: the header holds it, readable without unpickling
     run_agent("random", 10, 0, str(out), overwrite=True, progress=False)
     h = ck.read_header(str(path))
