@@ -158,6 +158,20 @@ def inference_value(evaluator: Evaluator, action: np.ndarray) -> dict:
             "failures": int(sum(i.get("failure") is not None for i in infos)), "wall_time_s": time.perf_counter() - t}  # fmt: skip
 
 
+def input_files(env_kwargs: dict, tasks: list[dict] | None = None) -> dict[str, str]:
+    """``{absolute path: SHA-256}`` of the machine files a run reads (``machine`` given as a path
+    in its environment arguments or tasks), so that a resume after one was edited is refused."""
+    import hashlib
+
+    out: dict[str, str] = {}
+    for kw in [env_kwargs or {}, *(tasks or [])]:
+        p = kw.get("machine") if isinstance(kw, dict) else None
+        if isinstance(p, (str, os.PathLike)) and os.path.isfile(p):
+            with open(p, "rb") as f:
+                out[os.path.abspath(p)] = hashlib.sha256(f.read()).hexdigest()
+    return out
+
+
 def reported_cost(state: RunState) -> float:
     """A run's cost: the inference value of what it delivers under a noisy training task (its
     mean on the fixed draws), else the delivered gains' cost (a deterministic task)."""
@@ -294,6 +308,9 @@ class Tuner:
                                       ("options", saved.get("config"), self.config))  # fmt: skip
                 if json_safe(was) != json_safe(now)
             ]
+            was_files, now_files = saved.get("input_files") or {}, input_files(evaluator.env_kwargs, evaluator.tasks)
+            diffs += [f"machine file {p} changed since the checkpoint (SHA-256 {was_files[p][:12]}... then, {now_files[p][:12] + '...' if p in now_files else 'missing'} now)"
+                      for p in was_files if was_files[p] != now_files.get(p)]  # fmt: skip
             if diffs:
                 raise ValueError(f"checkpoint {checkpoint} belongs to another run configuration; " + "; ".join(diffs))
             state = ck.load_state(checkpoint, RunState)
@@ -396,7 +413,7 @@ class Tuner:
         from . import checkpoint as ck
 
         identity = {"agent": self.name, "seed": seed, "env_kwargs": json_safe(evaluator.env_kwargs), "tasks": json_safe(evaluator.tasks), "config": json_safe(self.config),
-                    "requirements": json_safe(getattr(evaluator.penalty, "spec", None))}  # fmt: skip
+                    "requirements": json_safe(getattr(evaluator.penalty, "spec", None)), "input_files": input_files(evaluator.env_kwargs, evaluator.tasks)}  # fmt: skip
         try:
             ck.save(path, identity, state)
         except (TypeError, AttributeError, pickle.PicklingError) as e:

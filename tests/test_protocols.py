@@ -98,9 +98,9 @@ def test_learners_train_on_reset_seeds_apart_from_the_held_out_ones(monkeypatch,
     seen: list = []
     orig = StewartTaskEnv._reset_task
 
-    def record(self, seed):
+    def record(self, seed, *rest):
         seen.append(seed)
-        return orig(self, seed)
+        return orig(self, seed, *rest)
 
     monkeypatch.setattr(StewartTaskEnv, "_reset_task", record)
     held = set(range(len(REALISTIC_SUITE)))

@@ -11,13 +11,42 @@ import numpy as np
 from ..gains import check_action as _check_action
 from .task import TaskConfig
 
-__all__ = ["StewartTaskEnv", "check_action"]
+__all__ = ["StewartTaskEnv", "check_action", "check_reset_options", "RESET_OPTIONS"]
 
 
 def check_action(action: Any, shape: tuple[int, ...] = (12,)) -> tuple[np.ndarray, bool]:
     """Validate an action (:func:`stewart_env.gains.check_action`): NaN/inf raise naming the
     component, wrong shapes raise, values outside [-1, 1] are clipped (returned flag True)."""
     return _check_action(action, shape)
+
+
+#: the options ``reset(options=...)`` takes: ``payload`` (kg, this episode's, from 0 to the
+#: machine's ``max_payload``) and ``mission`` (``"step"``, ``"pose_step"`` (needs the env's
+#: ``step_target``) or ``"circle"``; not with a training ``distribution``, which draws it)
+RESET_OPTIONS = ("payload", "mission")
+
+
+def check_reset_options(options: Any) -> dict:
+    """``options`` of ``reset`` as a dict of :data:`RESET_OPTIONS`; anything else raises naming it."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"reset options must be a dict (or None), got {type(options).__name__} {options!r}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; this env takes {list(RESET_OPTIONS)}")
+    out = {}
+    if "payload" in options:
+        p = options["payload"]
+        if isinstance(p, bool) or not isinstance(p, (int, float, np.integer, np.floating)) or not math.isfinite(float(p)):
+            raise ValueError(f"reset option payload must be a finite mass in kg, got {p!r}")
+        out["payload"] = float(p)
+    if "mission" in options:
+        m = options["mission"]
+        if m not in ("step", "pose_step", "circle"):
+            raise ValueError(f"reset option mission must be 'step', 'pose_step' or 'circle', got {m!r}")
+        out["mission"] = m
+    return out
 
 
 class StewartTaskEnv(gym.Env):
@@ -41,16 +70,37 @@ class StewartTaskEnv(gym.Env):
         self.model = episode.model
         self.mission = episode.mission
 
-    def _reset_task(self, seed: int | None) -> None:
+    def _reset_task(self, seed: int | None, options: dict | None = None) -> None:
         """Seed, draw the task (with a training ``distribution``), the payload (with
         ``payload_range``), the randomised machine and actuator (with ``randomise``) and the
-        sensor noise seed, and take that episode's task."""
+        sensor noise seed, and take that episode's task; ``options`` (:data:`RESET_OPTIONS`)
+        set this episode's ``mission`` or ``payload`` instead (the draws are made all the same,
+        so the generator's stream does not depend on the options)."""
+        opts = check_reset_options(options)
+        base = self._base_task
+        if "mission" in opts:
+            if base.distribution is not None:
+                raise ValueError(f"reset option mission={opts['mission']!r}: this env draws its mission from distribution={base.distribution!r}")
+            base = self._mission_task(opts["mission"])
+        if "payload" in opts:
+            hi = base.machine_spec.task.max_payload
+            if not 0.0 <= opts["payload"] <= hi:
+                raise ValueError(f"reset option payload must be a mass in kg from 0 to the machine's max_payload {hi:g}, got {options['payload']!r}")
         gym.Env.reset(self, seed=seed)
-        if self._base_task.distribution is not None:  # the multi protocol: this episode's mission
-            self.task = self._base_task.draw(self.np_random)
+        self.task = base.draw(self.np_random) if base.distribution is not None else base
         episode, self._noise_seed = self.task.sample_episode(self.np_random)
+        if "payload" in opts:
+            episode = self.task.episode(opts["payload"], episode.domain)
         self._set_episode(episode)
         self._needs_reset = False
+
+    def _mission_task(self, mission: str):
+        """The task of this env with another ``mission`` (built once per mission)."""
+        cache = self.__dict__.setdefault("_mission_tasks", {})
+        if mission not in cache:
+            args = {k: v for k, v in self._base_task._args.items() if k != "mission"}
+            cache[mission] = self._base_task if mission == self._base_task.mission else TaskConfig.build(**args, mission=mission)
+        return cache[mission]
 
     @property
     def gain_box(self):

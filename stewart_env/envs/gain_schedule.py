@@ -99,7 +99,7 @@ class StewartGainScheduleEnv(StewartTaskEnv):
         self._obs_spec = ObsSpec(float(self.task.scale), float(self._rate_time), OBS_CLIP, float(self.task.t_end))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._reset_task(seed)
+        self._reset_task(seed, options)
         self._rollout = None  # built by the first step (a hold start needs the first gains)
         self._last_info = None
         self._cost_so_far = 0.0

@@ -115,7 +115,7 @@ class StewartPDEnv(StewartTaskEnv):
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._reset_task(seed)
+        self._reset_task(seed, options)
         self._last = None
         if self.render_mode == "human":
             self.render()
