@@ -98,6 +98,8 @@ def tune(
     if control_period is not None:
         env_kwargs["control_period"] = float(control_period)
     req = requirements if requirements is not None else mach.requirements
+    if requirements is not None:  # the machine file's own were checked when it was read
+        requirements.check_for(mach, where=getattr(requirements, "where", "the requirements"))
     tasks = robust_tasks(mach) if robust else None
     run_dir = os.path.join(out, "run")
     penalty = None
@@ -520,6 +522,12 @@ def main(argv: list[str] | None = None) -> int:
 
     def work():
         req = _load_requirements(a.requirements) if a.requirements else None
+        if req is not None:
+            from stewart_env.machine import load_machine
+
+            own = load_machine(_machine_arg(a.machine)).requirements
+            if own is not None:  # an override says what it replaces
+                print(f"note: {req.where} replaces the machine file's own [requirements] ({', '.join(f'{k} = {v:g}' for k, v in own.limits.items())})", file=sys.stderr)
         return tune(
             a.machine, agent=a.agent, budget=a.budget, seed=a.seed, out=a.out, robust=a.robust, resume=a.resume,
             overwrite=a.overwrite, config=load_config(a.config, a.agent), progress=not a.no_progress, figures=not a.no_figures,
@@ -560,7 +568,7 @@ def _load_requirements(path: str):
     if not os.path.isfile(path):
         raise FileNotFoundError(f"requirements file {path!r} does not exist")
     with open(path, "rb") as f:
-        d = loads_toml(f.read(), path)
+        d = loads_toml(f.read(), path, kind="requirements file")
     t = d.get("requirements", d)
     return Requirements.from_table(t, where=f"requirements file {path}" + (" [requirements]" if "requirements" in d else ""))
 

@@ -24,12 +24,15 @@ class MachineFileError(ValueError):
     """A machine file or dict that cannot be read; the message names the file, key and value."""
 
 
-def loads_toml(text: bytes, path: str) -> dict:
-    """The tables of a machine file's TOML text (``path`` names it in errors)."""
+def loads_toml(text: bytes, path: str, kind: str = "machine file") -> dict:
+    """The tables of a TOML file's text (``kind`` and ``path`` name it in errors: a machine file,
+    a requirements file)."""
+    if text.startswith(b"\xef\xbb\xbf"):
+        raise MachineFileError(f"{kind} {path}: starts with a UTF-8 byte-order mark (BOM), which TOML does not allow; save it as UTF-8 without BOM")
     try:
         return tomllib.loads(text.decode())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise MachineFileError(f"machine file {path}: not valid TOML: {e}") from None
+        raise MachineFileError(f"{kind} {path}: not valid TOML: {e}") from None
 
 
 def read_toml(path: str | os.PathLike) -> dict:

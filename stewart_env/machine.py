@@ -198,7 +198,13 @@ class Machine:
             if abs(r - round(r)) > 1e-6 or round(r) < 1:
                 raise MachineFileError(f"{where} [controller]: control_period ({cp} s) must be a whole multiple of the machine's integration step ({dt:g} s = 1 ms x time_scale)")
             cp = float(cp)
-        return cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit, cp, names, req)
+        m = cls(model, box, mt, act, sen, d.get("source", ""), d.get("description", ""), None, explicit, cp, names, req)
+        if req is not None:
+            try:
+                req.check_for(m, where=f"{where} [requirements]")
+            except ValueError as e:
+                raise MachineFileError(str(e)) from None
+        return m
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> "Machine":

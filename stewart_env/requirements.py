@@ -15,6 +15,13 @@ certificate (``agents.certificate``):
 | ``disk_margin_min`` | the multi-loop disk margin (all six loops at once) | 1 |
 | ``payloads`` | the payloads (kg) where they must hold; default: 0, half and all of ``max_payload`` | kg |
 | ``poses`` | the poses ``[x, y, z, phi, theta, psi]`` where they must hold; default: a grid over the workspace | m, rad |
+
+Values are checked for their unit, with the likely mistake named: fractions in (0, 1] (10 for
+10 % is refused as a percentage), a phase margin above pi degrees (a value at or below pi reads
+as radians), a disk margin in (0, 2]; against the machine (:meth:`Requirements.check_for`): a
+settling limit below the step's horizon (at or above it every leg counts as settled), error
+limits below the stroke span (m, not mm), payloads up to ``max_payload``, poses inside the
+stroke. A table that sets no limit is refused.
 """
 
 from __future__ import annotations
@@ -23,7 +30,11 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
-__all__ = ["Requirements", "REQUIREMENT_LIMITS", "REQUIREMENT_KEYS"]
+__all__ = ["Requirements", "REQUIREMENT_LIMITS", "REQUIREMENT_KEYS", "PHASE_MARGIN_RAD_LIMIT"]
+
+#: a phase-margin requirement at or below pi is read as one given in radians (pi rad = 180 deg; no
+#: engineer asks for a phase margin of 3 degrees): refused, naming the likely mistake
+PHASE_MARGIN_RAD_LIMIT = math.pi
 
 #: the limits: key -> (kind, what it bounds, unit); "max" keys bound a measured value from above
 REQUIREMENT_LIMITS = {
@@ -61,12 +72,16 @@ class Requirements:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"requirements.{k} must be a finite number, got {v!r}")
-            if k in ("overshoot_max", "peak_force_fraction_max", "disk_margin_min") and not 0 < v <= (2.0 if k == "disk_margin_min" else 10.0):
-                raise ValueError(f"requirements.{k} must be in (0, {2 if k == 'disk_margin_min' else 10}], got {v!r}")
+            if k in ("overshoot_max", "peak_force_fraction_max") and not 0 < v <= 1:
+                hint = f": a percentage? give the fraction ({v / 100:g} for {v:g} %)" if 1 < v <= 100 else ""
+                raise ValueError(f"requirements.{k} must be a fraction in (0, 1] (0.1 for 10 %), got {v!r}{hint}")
+            if k == "disk_margin_min" and not 0 < v <= 2:
+                raise ValueError(f"requirements.{k} must be in (0, 2] (a disk margin alpha; 2 is the largest any loop has), got {v!r}")
             if k in ("settling_time_max", "steady_state_error_max", "tracking_error_max") and not v > 0:
                 raise ValueError(f"requirements.{k} must be > 0, got {v!r}")
-            if k == "phase_margin_min_deg" and not 0 < v < 180:
-                raise ValueError(f"requirements.{k} must be in (0, 180) deg, got {v!r}")
+            if k == "phase_margin_min_deg" and not PHASE_MARGIN_RAD_LIMIT < v < 180:
+                hint = f": radians? give degrees ({math.degrees(v):.4g} deg for {v:g} rad)" if 0 < v <= PHASE_MARGIN_RAD_LIMIT else ""
+                raise ValueError(f"requirements.{k} must be in ({PHASE_MARGIN_RAD_LIMIT:.4g}, 180) deg, got {v!r}{hint}")
             if k == "gain_margin_min_db" and not 0 < v < 100:
                 raise ValueError(f"requirements.{k} must be in (0, 100) dB, got {v!r}")
             object.__setattr__(self, k, float(v))
@@ -93,7 +108,44 @@ class Requirements:
         unknown = sorted(set(t) - set(REQUIREMENT_KEYS))
         if unknown:
             raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {list(REQUIREMENT_KEYS)}")
-        return cls(**dict(t))
+        if not set(t) & set(REQUIREMENT_LIMITS):
+            raise ValueError(f"{where} sets no requirement (an empty table, or only payloads and poses): give at least one of {list(REQUIREMENT_LIMITS)}")
+        try:
+            r = cls(**dict(t))
+        except ValueError as e:
+            raise ValueError(f"{where}: {e}") from None
+        object.__setattr__(r, "where", where)  # named by check_for's errors (not a field: equality is by value)
+        return r
+
+    def check_for(self, machine, where: str = "[requirements]") -> "Requirements":
+        """These requirements checked against ``machine`` (a :class:`~stewart_env.machine.Machine`):
+        a settling limit at or above the step's horizon (an unsettled leg counts as settling at the
+        horizon, so it would pass trivially), an error limit at or above the stroke span (mm for
+        m?), a payload above the machine's ``max_payload``, a pose whose legs leave the stroke.
+        Each raises ValueError naming ``where``, the key and the value; returns ``self``."""
+        import numpy as np
+
+        T = 1.0 * machine.task.time_scale
+        span = float(machine.model.stroke[1] - machine.model.stroke[0])
+        if self.settling_time_max is not None and self.settling_time_max >= T:
+            raise ValueError(f"{where}: settling_time_max = {self.settling_time_max:g} s is at or above the step's horizon {T:g} s, where every leg "
+                             f"counts as settled: it would pass trivially" + (f"; milliseconds? give seconds ({self.settling_time_max / 1e3:g} s)" if 10 * T <= self.settling_time_max < 1e3 * T else ""))  # fmt: skip
+        for k in ("steady_state_error_max", "tracking_error_max"):
+            v = getattr(self, k)
+            if v is not None and v >= span:
+                raise ValueError(f"{where}: {k} = {v:g} m is at or above the legs' stroke span {span:g} m" + (f"; millimetres? give metres ({v / 1e3:g} m)" if 1.0 <= v < 1e3 * span else ""))
+        hi = machine.task.max_payload
+        for p in self.payloads or ():
+            if p > hi:
+                raise ValueError(f"{where}: payloads holds {p:g} kg, above the machine's max_payload {hi:g} kg")
+        lo_s, hi_s = machine.model.stroke
+        for i, q in enumerate(self.poses or ()):
+            L = machine.model.inverse_kinematics(np.asarray(q, float))
+            if not (np.all(np.isfinite(L)) and np.all(L >= lo_s) and np.all(L <= hi_s)):
+                mm = np.max(np.abs(np.asarray(q[:3]) - machine.model.home[:3])) > 100 * span
+                raise ValueError(f"{where}: poses[{i}] = {list(q)} puts legs outside the stroke {lo_s:g} to {hi_s:g} m (leg lengths "
+                                 f"{np.round(L, 6).tolist()}): not in the workspace" + ("; millimetres? poses are in m and rad" if mm else ""))  # fmt: skip
+        return self
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}

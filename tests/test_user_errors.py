@@ -3,6 +3,8 @@ units, resumes of changed inputs and reset options (what a fault injector found)
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from agents import make_tuner
@@ -99,3 +101,64 @@ def test_reset_options_are_honoured_or_refused_by_name():
     v = gym.make_vec("StewartPD-v1", num_envs=2, vectorization_mode="vector_entry_point")
     obs, info = v.reset(seed=0, options={"payload": 250.0})
     assert np.all(obs[:, 0] == np.float32(0.5)) and np.all(info["payload"] == 250.0)
+
+
+@pytest.mark.parametrize("table, msg", [
+    ({"overshoot_max": 10}, r"overshoot_max must be a fraction in \(0, 1\].*a percentage\? give the fraction \(0.1 for 10 %\)"),
+    ({"overshoot_max": 1.5}, r"overshoot_max must be a fraction in \(0, 1\] \(0.1 for 10 %\), got 1.5: a percentage"),
+    ({"peak_force_fraction_max": 80}, r"a percentage\? give the fraction \(0.8 for 80 %\)"),
+    ({"peak_force_fraction_max": 1.01}, r"peak_force_fraction_max must be a fraction in \(0, 1\]"),
+    ({"phase_margin_min_deg": 0.5}, r"radians\? give degrees \(28.65 deg for 0.5 rad\)"),
+    ({"phase_margin_min_deg": 3.1}, r"must be in \(3.142, 180\) deg"),
+    ({"disk_margin_min": 2.5}, r"disk_margin_min must be in \(0, 2\]"),
+    ({"settling_time_max": 200.0}, r"settling_time_max = 200 s is at or above the step's horizon 1 s.*milliseconds\? give seconds \(0.2 s\)"),
+    ({"settling_time_max": 1.0}, r"settling_time_max = 1 s is at or above the step's horizon 1 s, where every leg counts as settled: it would pass trivially$"),
+    ({"steady_state_error_max": 5.0}, r"steady_state_error_max = 5 m is at or above the legs' stroke span 0.95 m; millimetres\? give metres \(0.005 m\)"),
+    ({"tracking_error_max": 0.95}, r"tracking_error_max = 0.95 m is at or above the legs' stroke span"),
+    ({"overshoot_max": 0.1, "payloads": [0.0, 600.0]}, r"payloads holds 600 kg, above the machine's max_payload 500 kg"),
+    ({"overshoot_max": 0.1, "poses": [[0.0, 0.0, 1000.0, 0.0, 0.0, 0.0]]}, r"poses\[0\] = .* outside the stroke 0.95 to 1.9 m .*millimetres\? poses are in m and rad"),
+    ({"overshoot_max": 0.1, "poses": [[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 3.0, 0.0, 0.0, 0.0]]}, r"poses\[1\] = .*not in the workspace$"),
+    ({}, r"sets no requirement \(an empty table"),
+    ({"payloads": [0.0]}, r"sets no requirement"),
+])
+def test_requirements_in_the_wrong_unit_or_out_of_the_machine_are_named(tmp_path, capsys, table, msg):
+    """A machine file's [requirements] and a --requirements file alike: refused before any
+    tuning, naming the file, the key and the likely mistake."""
+    from stewart_env.files import dumps_toml
+    from stewart_env.machine import Machine, load_machine
+
+    from agents.tune import main as tune_main
+
+    req = tmp_path / "req.toml"
+    req.write_text(dumps_toml({"requirements": table}) if table else "[requirements]\n")
+    assert tune_main(["table1", "--budget", "11", "--out", str(tmp_path / "o"), "--no-progress", "--requirements", str(req)]) == 2
+    err = capsys.readouterr().err
+    assert f"requirements file {req} [requirements]" in err and re.search(msg, err.strip().splitlines()[-1].removeprefix("error: ")), err
+    assert not (tmp_path / "o").exists()  # refused before the tune started
+    d = load_machine("table1").to_dict()
+    d["requirements"] = table
+    with pytest.raises(ValueError, match=msg):
+        Machine.from_dict(d, where="machine file lab.toml")
+
+
+def test_requirements_files_name_themselves_and_an_override_says_what_it_replaces(tmp_path, capsys):
+    from agents.tune import main as tune_main
+
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf[requirements]\novershoot_max = 0.1\n")
+    assert tune_main(["table1", "--budget", "11", "--out", str(tmp_path / "o"), "--no-progress", "--requirements", str(bom)]) == 2
+    assert f"requirements file {bom}: starts with a UTF-8 byte-order mark" in capsys.readouterr().err
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    assert tune_main(["table1", "--budget", "11", "--out", str(tmp_path / "o"), "--no-progress", "--requirements", str(empty)]) == 2
+    assert f"requirements file {empty} sets no requirement" in capsys.readouterr().err
+    # a machine file with requirements of its own: a --requirements file replaces them and says so
+    from importlib import resources
+
+    own = tmp_path / "lab.toml"
+    own.write_text(resources.files("stewart_env").joinpath("machines", "table1.toml").read_text() + "\n[requirements]\novershoot_max = 0.05\n")
+    own = str(own)
+    ok = tmp_path / "ok.toml"
+    ok.write_text("[requirements]\novershoot_max = 0.9\n")
+    tune_main([own, "--budget", "11", "--out", str(tmp_path / "p"), "--no-progress", "--no-figures", "--no-certificate", "--requirements", str(ok)])
+    assert f"note: requirements file {ok} [requirements] replaces the machine file's own [requirements] (overshoot_max = 0.05)" in capsys.readouterr().err
