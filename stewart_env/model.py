@@ -225,6 +225,10 @@ class StewartModel:
         home = np.asarray(self.home, dtype=float)
         if home.shape != (6,) or not np.all(np.isfinite(home)):
             raise ValueError(f"home must be a finite pose of shape (6,), got {self.home!r}")
+        zb = float(np.max(np.asarray(self.base_joints, float)[:, 2]))
+        if not home[2] > zb:  # the legs would push a platform hanging below its base (the mirrored assembly)
+            raise ValueError(f"home pose z = {home[2]:g} m is not above the base joints (highest at z = {zb:g} m): the platform must sit above its base "
+                             "(gravity acts along -Z)")  # fmt: skip
         home.setflags(write=False)
         set_("home", home)
         # the compiled kernels take the parameters packed as plain arrays (_kernel_array: every

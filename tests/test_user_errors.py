@@ -162,3 +162,21 @@ def test_requirements_files_name_themselves_and_an_override_says_what_it_replace
     ok.write_text("[requirements]\novershoot_max = 0.9\n")
     tune_main([own, "--budget", "11", "--out", str(tmp_path / "p"), "--no-progress", "--no-figures", "--no-certificate", "--requirements", str(ok)])
     assert f"note: requirements file {ok} [requirements] replaces the machine file's own [requirements] (overshoot_max = 0.05)" in capsys.readouterr().err
+
+
+def test_machine_draws_and_poses_the_simulator_cannot_take_are_refused_by_name():
+    import gymnasium as gym
+
+    import stewart_env  # noqa: F401
+    from stewart_env.machine import Machine, load_machine
+
+    with pytest.raises(ValueError, match=r"randomise\['force_limit'\] = \(1e-09, 1e-09\) draws force limits below the static leg load at home, 880.43 N"):
+        gym.make("StewartPD-v1", randomise={"force_limit": (1e-9, 1e-9)})
+    # the heaviest machine the ranges draw counts: 1000 N holds the nominal platform, not one 25 % heavier with 100 kg
+    gym.make("StewartPD-v1", randomise={"force_limit": (1000.0, 5000.0)})
+    with pytest.raises(ValueError, match=r"payload 100 kg, the heaviest masses"):
+        gym.make("StewartPD-v1", randomise={"force_limit": (1000.0, 5000.0), "platform_mass_scale": (0.8, 1.25)}, payload_range=(0.0, 100.0))
+    d = load_machine("table1").to_dict()
+    d["machine"]["home"] = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match=r"machine file lab.toml \[machine\]: home pose z = -1 m is not above the base joints"):
+        Machine.from_dict(d, where="machine file lab.toml")

@@ -307,6 +307,19 @@ class TaskConfig:
                     f"actuator force_limit {flim:.6g} N{self._origin('actuator')} is below the static leg load at home, {F:.6g} N "
                     f"(payload {top:g} kg): no gains can hold the platform; the limit must be at least that"
                 )
+        flim_range = (self.randomise or {}).get("force_limit")
+        if flim_range is not None:  # the same rule for every limit a reset can draw, at the heaviest machine it can draw
+            top = self.payload if self.payload_range is None else max(self.payload_range)
+            r = self.randomise
+            sp, sl = r.get("platform_mass_scale", (1.0, 1.0))[1], r.get("leg_mass_scale", (1.0, 1.0))[1]
+            m0 = self._machine.model
+            heavy = m0.replace(payload=top, platform_mass=m0.platform_mass * sp, lower_mass=m0.lower_mass * sl, upper_mass=m0.upper_mass * sl)
+            F = float(np.abs(heavy.static_forces()).max())
+            if flim_range[0] < F:
+                raise ValueError(
+                    f"randomise['force_limit'] = {flim_range} draws force limits below the static leg load at home, {F:.6g} N (payload "
+                    f"{top:g} kg, the heaviest masses the ranges draw): no gains could hold the platform in those episodes; give low >= {F:.6g} N"
+                )
         tau_range = (self.randomise or {}).get("time_constant")
         if tau_range is not None and tau_range[1] > 0 and tau_range[0] < dt * (1 - 1e-9):
             # a uniform draw from (low, high) takes every value in between: one in (0, dt) is a lag
