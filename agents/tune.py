@@ -424,6 +424,10 @@ def _certificate_sections(cert: dict, machine, fig_dir: str | None, S: float) ->
         dm = "-" if p.get("disk_margin") is None else f"{p['disk_margin']:.3f}"
         L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | {'yes' if p['stable'] else '**no**'} | "
                  f"{p['gain_margin_min_db']:.2f} (leg {p['worst_leg']}) | {p['phase_margin_min_deg']:.1f} | {dm} |")
+    why = next((p["disk_margin_error"] for p in cert["points"] if p.get("disk_margin_error")), None)
+    if why is not None:  # a "-" says why
+        hint = " python-control computes the 6 x 6 disk margin with slycot: `pip install 'stewart-gym[margins]'`." if "slycot" in why.lower() else ""
+        L += ["", f"Disk margin \"-\": it could not be computed ({markdown_text(why)}).{hint}"]
     if fig_dir is not None and cert["worst_loop"] is not None:
         _certificate_figures(cert, machine, fig_dir)
         w = cert["worst_loop"]
@@ -490,7 +494,9 @@ def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="stewart-tune", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("machine", help="a shipped machine name or the path of a machine file")
+    from stewart_env.machine import machine_names
+
+    ap.add_argument("machine", help=f"a shipped machine ({', '.join(machine_names())}) or the path of a machine file (docs/machines.md)")
     ap.add_argument("--agent", default="cmaes", help="a registered tuner that returns gains: " + ", ".join(gain_tuners()))
     ap.add_argument("--budget", type=int, default=1000, help="episodes (gain sets evaluated; with --robust each on the whole set)")
     ap.add_argument("--seed", type=seed_arg, default=0, help="the run's seed, an integer in [0, 2**32 - 1]")
@@ -542,8 +548,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {g['machine']}: the best rollout of {g['episodes_used']} episodes failed ({g['failure']}); "
               f"{os.path.join(a.out, 'gains.json')} and report.md record the failure; these gains are not fit for a controller", file=sys.stderr)
         return EXIT_FAILED_RUN
-    print(f"{g['machine']}: cost {g['cost']:.6g} after {g['episodes_used']} episodes -> {os.path.join(a.out, 'gains.json')}, "
-          f"{os.path.join(a.out, 'gains.toml')}, {os.path.join(a.out, 'report.md')}")
+    print(f"{g['machine']}: cost {g['cost']:.6g} after {g['episodes_used']} episodes -> {a.out}: " + ", ".join(written_files(a.out)))
     print(json.dumps({"kp": g["kp"], "kd": g["kd"]}))
     if g.get("requirements_passed") is False:
         bad = [c for c in g["requirements"] if c["pass"] is False]
@@ -553,6 +558,20 @@ def main(argv: list[str] | None = None) -> int:
             + f"; see {os.path.join(a.out, 'report.md')}", file=sys.stderr)  # fmt: skip
         return EXIT_REQUIREMENTS_FAILED
     return 0
+
+
+def written_files(out: str) -> list[str]:
+    """Every file a tune left in ``out`` (relative paths; the run's own folder as ``run/``)."""
+    files = []
+    for root, dirs, names in os.walk(out):
+        rel = os.path.relpath(root, out)
+        if rel == "run":
+            files.append("run/ (" + ", ".join(sorted(n for n in names if ".tmp." not in n)) + ")")
+            dirs[:] = []
+            continue
+        files += [os.path.normpath(os.path.join(rel, n)) for n in sorted(names) if ".tmp." not in n and n != ".lock"]
+        dirs.sort()
+    return sorted(files, key=lambda f: (f.startswith("run/"), "/" in f, f))
 
 
 #: the exit status of a tune whose gains miss a requirement somewhere on the workspace grid

@@ -180,3 +180,28 @@ def test_machine_draws_and_poses_the_simulator_cannot_take_are_refused_by_name()
     d["machine"]["home"] = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
     with pytest.raises(ValueError, match=r"machine file lab.toml \[machine\]: home pose z = -1 m is not above the base joints"):
         Machine.from_dict(d, where="machine file lab.toml")
+
+
+def test_stewart_tune_names_its_machines_every_file_it_wrote_and_why_a_margin_is_missing(tmp_path, capsys, monkeypatch):
+    import stewart_env.linear as linear
+    from agents.tune import main as tune_main
+    from stewart_env.machine import machine_names
+
+    with pytest.raises(SystemExit):
+        tune_main(["--help"])
+    helptext = capsys.readouterr().out
+    assert all(n in helptext for n in machine_names())
+
+    def no_slycot(*a, **k):
+        raise ImportError("slycot is not installed (python-control needs it for MIMO disk margins)")
+
+    monkeypatch.setattr(linear, "disk_margin", no_slycot)
+    out = tmp_path / "t"
+    assert tune_main(["table1", "--budget", "11", "--out", str(out), "--no-progress"]) == 0
+    said = capsys.readouterr().out.splitlines()[0]
+    for f in ("gains.json", "gains.toml", "gains.yaml", "gains.m", "report.md", "certificate.json", "figures/step_response.png", "run/ ("):
+        assert f in said, (f, said)
+    n_files = sum(1 for p in out.rglob("*") if p.is_file() and "run" not in p.relative_to(out).parts)
+    assert said.count(", ") + 1 >= n_files  # every file named
+    rep = (out / "report.md").read_text()
+    assert 'Disk margin "-": it could not be computed (ImportError: slycot is not installed' in rep and "stewart-gym[margins]" in rep
