@@ -72,11 +72,12 @@ class BoardEntry(_Record):
     sim_time_s: float
     overhead_s: float
     simulated_s: float
+    compile_s: float | None
     per_mission: dict
     anytime: dict | None = None
     curve: dict | None = None
     rank: int = 0
-    _optional = ("anytime", "curve", "training_distribution_cost")
+    _optional = ("anytime", "curve", "training_distribution_cost", "compile_s")
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,7 +230,7 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         d = os.path.join(runs_root, agent, f"seed-{seed}")
         res = read_run_json(os.path.join(d, "result.json"))
         sc = read_run_json(os.path.join(d, "scores.json"))
-        runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}})
+        runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}, "compile_s": sc.get("compile_s")})
     ref = np.array([runs[profile.reference][0]["scores"][n]["cost"] for n in names])
     from stewart_env.envs.task import TaskConfig
 
@@ -267,6 +268,8 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
             # the time not spent simulating: the tuner's own overhead (and the run's bookkeeping)
             "sim_time_s": float(np.mean([r["result"].get("sim_time_s", 0.0) for r in rs])),
             "overhead_s": float(np.mean([r["result"]["wall_time_s"] - r["result"].get("sim_time_s", 0.0) for r in rs])),
+            # the kernels' first compile (or cache load) before each run, not in its wall time; None for runs that did not time it
+            "compile_s": (float(np.mean([r["compile_s"] for r in rs])) if all(r.get("compile_s") is not None for r in rs) else None),
             "simulated_s": float(np.mean([r["result"]["episodes_used"] for r in rs]) * t_train),
             "per_mission": {
                 n: {m: float(np.median([r["scores"][n][m] for r in rs])) for m in METRICS} | {"normalised_cost": float(np.median(norm[:, j]))}

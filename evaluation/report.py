@@ -28,15 +28,16 @@ def leaderboard_markdown(board: dict) -> str:
         + ("group-weighted IQM of the held-out scores (below the table); " if "mission groups" in board["protocol"]["ranking"] else "IQM of the held-out scores; ")
         + "brackets are 95 % stratified-bootstrap confidence intervals.",
         "",
-        "| rank | entry | kind | runs | held-out IQM | held-out median | held-out mean | training-task cost (IQM) | failures | episodes | simulated (s) | wall (s) | overhead (s) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| rank | entry | kind | runs | held-out IQM | held-out median | held-out mean | training-task cost (IQM) | failures | episodes | simulated (s) | wall (s) | overhead (s) | compile (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for e in board["entries"]:
         h = e["heldout_normalised"]
+        comp = "-" if e.get("compile_s") is None else f"{e['compile_s']:.1f}"
         lines.append(
             f"| {e['rank']} | {_t(e['entry'])} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} | {_fmt(h['median'])} | {_fmt(h['mean'])} | "
             f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
-            f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} |"
+            f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} | {comp} |"
         )
     noisy = [e for e in board["entries"] if e.get("training_distribution_cost")]
     if noisy:
@@ -70,13 +71,15 @@ def leaderboard_markdown(board: dict) -> str:
     lines += ["", "Overhead: wall time not spent simulating (the tuner's own computation and the run's bookkeeping); "
               "simulated: episodes x the training task's horizon."]
     top = board["probability_of_improvement"]["top"]
-    lines += ["", f"## Probability that `{top}` beats each entry on a held-out mission", "", "| vs | P(improvement) |", "| --- | --- |"]
+    lines += ["", f"## Probability that {_t(top)} beats each entry on a held-out mission", "", "| vs | P(improvement) |", "| --- | --- |"]
     for k, v in board["probability_of_improvement"]["vs"].items():
-        lines.append(f"| {k} | {_fmt(v, 2)} |")
+        lines.append(f"| {_t(k)} | {_fmt(v, 2)} |")
     marks = sorted({int(k) for e in board["entries"] for k in (e.get("anytime") or {})})
     if marks:
-        lines += ["", "## Anytime: held-out IQM after 100, 300, 1000 and 3000 episodes", "",
-                  "What each learner would deliver at that budget (its best gains or schedule so far, or its policy then), scored on the held-out suite.", "",
+        heading = ", ".join(str(m) for m in marks[:-1]) + (" and " if len(marks) > 1 else "") + str(marks[-1])
+        lines += ["", f"## Anytime: held-out IQM after {heading} episodes", "",
+                  "What each learner would deliver at that budget (its best gains or schedule so far, or its policy then; under a noisy "
+                  "training task, the selection a run of that budget makes), scored on the held-out suite.", "",
                   "| entry | " + " | ".join(f"{m} episodes" for m in marks) + " |", "| --- |" + " --- |" * len(marks)]  # fmt: skip
         for e in board["entries"]:
             if e["kind"] != "learner":

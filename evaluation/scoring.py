@@ -11,7 +11,7 @@ import time
 from stewart_env.io import atomic_json, json_safe
 
 from .suite import METRICS, SHARED_TASK_KEYS, suite_for
-from .profile import _is_fixed
+from .profile import _is_fixed, _spec
 
 
 def score_entry(result: dict, run_dir: str, suite: str = "paper", policy=None) -> dict[str, dict]:
@@ -66,16 +66,47 @@ def anytime_scores(result: dict, run_dir: str, suite: str = "paper") -> dict[str
 
 
 
+def warm_up(agent: str, train_env: dict) -> float:
+    """Run one episode of the agent's environment, single and vectorised, before its run, so
+    that compiling the kernels (or loading them from numba's cache) is not counted in the run's
+    wall time; returns the seconds it took."""
+    import gymnasium as gym
+    import numpy as np
+
+    from agents.evaluator import _freeze, evaluate_chunk
+
+    t = time.perf_counter()
+    env_id = _spec(agent).env_id
+    env = gym.make(env_id, **train_env)
+    env.reset(seed=0)
+    while True:
+        _, _, term, trunc, _ = env.step(np.zeros(12, np.float32))
+        if term or trunc:
+            break
+    env.close()
+    if env_id.startswith("StewartPD"):
+        evaluate_chunk(env_id, _freeze(train_env), np.zeros((1, 12)), 0)
+    else:
+        v = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", **train_env)
+        v.reset(seed=0)
+        for _ in range(2):
+            v.step(np.zeros((1, 12), np.float32))
+        v.close()
+    return time.perf_counter() - t
+
+
 def run_job(agent: str, seed: int, budget: int, config: dict, train_env: dict, run_dir: str, suite: str = "paper") -> dict:
-    """Tune (resuming a checkpoint if one is there) and score one (agent, seed) on ``suite``."""
+    """Tune (resuming a checkpoint if one is there) and score one (agent, seed) on ``suite``; the
+    kernels' first compile (:func:`warm_up`) is timed apart (``compile_s``)."""
     from agents import run_agent
 
+    compile_s = warm_up(agent, train_env)
     t = time.perf_counter()
     b = 1 if _is_fixed(agent) else budget
     result = run_agent(agent, b, seed, run_dir, resume=None, config=config, env_kwargs=train_env, progress=False)
     scores = score_entry(result, run_dir, suite)
     anytime = anytime_scores(result, run_dir, suite)
-    return {"agent": agent, "seed": seed, "result": result, "scores": scores, "anytime": anytime, "job_wall_time_s": time.perf_counter() - t}
+    return {"agent": agent, "seed": seed, "result": result, "scores": scores, "anytime": anytime, "job_wall_time_s": time.perf_counter() - t, "compile_s": compile_s}
 
 
 

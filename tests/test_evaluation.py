@@ -151,6 +151,8 @@ def test_outputs_agree_and_rank(tiny_board):
     paper = next(e for e in js["entries"] if e["entry"] == "paper")
     assert paper["heldout_normalised"]["iqm"]["value"] == pytest.approx(1.0)
     assert js["profile"]["budget"] == 20 and js["versions"]["numpy"]
+    # the kernels' first compile is timed apart from each run's wall time, and shown
+    assert all(e["compile_s"] is not None and e["compile_s"] > 0 for e in js["entries"]) and "| compile (s) |" in md
     for f in ("sample_efficiency.png", "missions.png", "fig8_leg_lengths.png", "fig9_forces.png", "fig10_track_error.png", "fig11_payload.png", "platform.png"):
         assert (tmp_path / "figures" / f).stat().st_size > 10_000
 
