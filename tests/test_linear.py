@@ -51,8 +51,8 @@ def test_the_margins_agree_with_the_closed_loop_poles():
         if q0 is M.home:
             assert np.ptp([m["gain_margin"] for m in mg]) < 1e-3 * mg[0]["gain_margin"]
         # the multi-loop disk margin is no larger than any single loop's (all six perturbed at once)
-        dm = disk_margin(cl)
-        assert 1.0 < dm["disk_gain_margin"] <= min(m["gain_margin"] for m in mg) * (1 + 1e-6)
+        dm = disk_margin(cl)  # its gain margin in dB (python-control's), the loops' as factors
+        assert 1.0 < 10 ** (dm["disk_gain_margin"] / 20) <= min(m["gain_margin"] for m in mg) * (1 + 1e-6)
         assert cl.stable() and np.all(cl.poles().real < 0)
 
 
@@ -91,3 +91,46 @@ def test_a_continuous_loop_without_lag_and_bad_delays():
         closed_loop(M, KP, KD, sensor=SEN)
     with pytest.raises(ValueError, match="whole number of control periods"):
         closed_loop(M, KP, KD, sensor={"delay": 0.0015}, control_period=T)
+
+
+def _crossovers(cl, i: int, n: int = 40000):
+    """Leg i's loop L(e^{jwT}) = C (zI - A)^-1 B on a dense grid, written apart from python-control:
+    the phase margins (deg, wrapped to (-180, 180]) at every gain crossover |L| = 1."""
+    K, others = cl.K, [j for j in range(6) if j != i]
+    A = cl.Ap - cl.Bp[:, others] @ K[others] @ cl.Cm
+    B, C = cl.Bp[:, i], K[i] @ cl.Cm
+    w = np.logspace(-2, np.log10(0.9999 * np.pi / cl.period), n)
+    z = np.exp(1j * w * cl.period)
+    L = np.array([C @ np.linalg.solve(zk * np.eye(A.shape[0]) - A, B) for zk in z])
+    mag = np.abs(L)
+    k = np.flatnonzero(np.diff(np.sign(mag - 1.0)))
+    return [float((np.degrees(np.angle(L[j])) + 180.0 + 180.0) % 360.0 - 180.0) for j in k]
+
+
+def test_the_margins_are_their_textbook_definitions():
+    """Each number as a control engineer defines it, checked apart from the code that computes
+    it: the gain margin in dB is 20 log10 of the factor; the phase margin is the one of smallest
+    magnitude over the gain crossovers (a loop with three crossovers tells it from the largest);
+    the frequency grid reaches the Nyquist frequency; the discrete poles map back to the
+    eigenvalues by z = exp(s T); the disk margin is the balanced one (skew 0)."""
+    cl = closed_loop(M, KP, KD, actuator=ACT, sensor=SEN, control_period=T)
+    for m in loop_margins(cl):
+        assert m["gain_margin_db"] == pytest.approx(20 * np.log10(m["gain_margin"]), rel=1e-12)
+    # three gain crossovers on this (unstable) loop: -21.5, -25.0 and -29.9 deg
+    weak = closed_loop(M, np.full(6, 1e4), np.full(6, 1e5), actuator=ACT, sensor=SEN, control_period=T)
+    pms = _crossovers(weak, 0)
+    assert len(pms) >= 3 and np.ptp(np.abs(pms)) > 5.0
+    # to 0.2 deg: the code reads the crossover off its 1000-point grid (0.06 deg from the dense one here)
+    assert loop_margins(weak)[0]["phase_margin_deg"] == pytest.approx(min(pms, key=abs), abs=0.2)
+    from stewart_env.linear import frequency_grid
+
+    g = frequency_grid(cl)
+    assert g[0] == pytest.approx(1e-2) and g[-1] == pytest.approx(0.9999 * np.pi / T, rel=1e-12)
+    assert frequency_grid(closed_loop(M, KP, KD))[-1] == pytest.approx(1e5)
+    ev = np.linalg.eigvals(cl.A_closed)
+    ev = np.sort_complex(ev[np.abs(ev) > 1e-300])
+    np.testing.assert_allclose(np.sort_complex(np.exp(cl.poles() * T)), ev, atol=1e-9)
+    dm = disk_margin(cl)
+    a = dm["disk_margin"]
+    assert dm["disk_gain_margin"] == pytest.approx(20 * np.log10((1 + a / 2) / (1 - a / 2)), rel=1e-9)
+    assert dm["disk_phase_margin_deg"] == pytest.approx(np.degrees(2 * np.arctan(a / 2)), rel=1e-9)
