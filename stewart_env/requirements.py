@@ -108,12 +108,12 @@ class Requirements:
         unknown = sorted(set(t) - set(REQUIREMENT_KEYS))
         if unknown:
             raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {list(REQUIREMENT_KEYS)}")
-        if not set(t) & set(REQUIREMENT_LIMITS):
-            raise ValueError(f"{where} sets no requirement (an empty table, or only payloads and poses): give at least one of {list(REQUIREMENT_LIMITS)}")
         try:
             r = cls(**dict(t))
         except ValueError as e:
             raise ValueError(f"{where}: {e}") from None
+        if not set(t) & set(REQUIREMENT_LIMITS):
+            raise ValueError(f"{where} sets no requirement (an empty table, or only payloads and poses): give at least one of {list(REQUIREMENT_LIMITS)}")
         object.__setattr__(r, "where", where)  # named by check_for's errors (not a field: equality is by value)
         return r
 

@@ -37,7 +37,7 @@ def test_requirements_tables_are_validated_and_round_trip(tmp_path):
     assert m.requirements.overshoot_max == 0.1 and m.requirements.payloads == (0.0, 10.0)
     m.to_file(tmp_path / "back.toml")
     assert Machine.from_file(tmp_path / "back.toml").requirements == m.requirements
-    for bad, msg in [("overshot_max = 0.1\n", r"unknown key\(s\) \['overshot_max'\]"), ("phase_margin_min_deg = 200.0\n", r"phase_margin_min_deg must be in \(0, 180\)"),
+    for bad, msg in [("overshot_max = 0.1\n", r"unknown key\(s\) \['overshot_max'\]"), ("phase_margin_min_deg = 200.0\n", r"phase_margin_min_deg must be in \(3.142, 180\) deg"),
                      ("payloads = [-1.0]\n", "payloads must be a non-empty list of masses"), ("poses = [[0.0, 0.0]]\n", "poses must be a non-empty list of poses")]:  # fmt: skip
         (tmp_path / "bad.toml").write_text(LAB + "\n[requirements]\n" + bad)
         with pytest.raises(MachineFileError, match=msg):
@@ -91,7 +91,7 @@ def test_a_hand_written_machine_with_requirements_goes_through_stewart_tune_to_p
 
 
 def test_lenient_requirements_pass_and_exit_0(tmp_path):
-    path = _lab(tmp_path, "overshoot_max = 5.0\ngain_margin_min_db = 0.5\npayloads = [0.0]\nposes = [[0.0, 0.0, 0.4, 0.0, 0.0, 0.0]]\n")
+    path = _lab(tmp_path, "overshoot_max = 1.0\ngain_margin_min_db = 0.5\npayloads = [0.0]\nposes = [[0.0, 0.0, 0.4, 0.0, 0.0, 0.0]]\n")
     out = tmp_path / "ok"
     assert tune_main([path, "--budget", "24", "--seed", "1", "--out", str(out), "--no-progress", "--no-figures"]) == 0
     g = json.loads((out / "gains.json").read_text())

@@ -377,7 +377,7 @@ def test_agents_cli_and_a_profile_take_a_machine(tmp_path):
     )
     assert eval_main(["--profile", str(d / "board.toml"), "--out", str(tmp_path / "board"), "--no-figures"]) == 0
     md = (tmp_path / "board" / "leaderboard.md").read_text()
-    assert "machine `lab-hexapod`" in md
+    assert "machine lab-hexapod" in md
     board = json.loads((tmp_path / "board" / "leaderboard.json").read_text())
     assert board["machine"]["name"] == "lab-hexapod"
     names = [m["name"] for m in board["missions"]]
