@@ -36,6 +36,7 @@ import shutil
 import sys
 from importlib import resources
 from pathlib import Path
+from urllib.parse import quote
 
 __all__ = ["build_site", "find_boards", "find_tunes", "main"]
 
@@ -131,7 +132,7 @@ def _nav(boards: list[dict], current: str | None) -> str:
     for b in boards:
         cur = ' class="current"' if b["slug"] == current else ""
         slug = html.escape(b["slug"])
-        links.append(f'<a href="board-{slug}.html" data-slug="{slug}"{cur}>{html.escape(b["title"].split(":")[0])} ({slug})</a>')
+        links.append(f'<a href="board-{html.escape(quote(b["slug"]))}.html" data-slug="{slug}"{cur}>{html.escape(b["title"].split(":")[0])} ({slug})</a>')
     links = "".join(links)
     return f'<nav class="tracks" aria-label="tracks">{links}</nav>'
 
@@ -201,7 +202,7 @@ def _tune_body(t: dict, out: Path) -> str:
         dst.mkdir(parents=True, exist_ok=True)
         for f in fig_dir.glob("*.png"):
             shutil.copyfile(f, dst / f.name)
-        rep = rep.replace("](figures/", f"](tune/{t['slug']}/figures/")
+        rep = rep.replace("](figures/", f"](tune/{quote(t['slug'])}/figures/")
     fail = g.get("failure")
     head = f'<p class="{"fail" if fail else "pass"}">' + (f"FAILED: {html.escape(fail)}" if fail else "The best rollout completed the task.") + "</p>"
     return f'<h1 id="title">Tune report: {html.escape(t["slug"])}</h1>\n{head}\n<div class="report">{_markdown(rep)}</div>'
@@ -228,7 +229,7 @@ def build_site(results: str = "results", out: str | None = None) -> Path:
         with open(b["path"], "rb") as f:
             raw = f.read()
         atomic_write(str(out_p / "data" / f"{b['slug']}.js"), b"window.BOARD = " + raw.strip() + b";\n")
-        page = _page(b["title"], _board_body(b), _nav(boards, b["slug"]), ["assets/plotly.min.js", f"data/{b['slug']}.js", "assets/site.js"])
+        page = _page(b["title"], _board_body(b), _nav(boards, b["slug"]), ["assets/plotly.min.js", f"data/{quote(b['slug'])}.js", "assets/site.js"])
         atomic_write(str(out_p / f"board-{b['slug']}.html"), page.encode())
     for t in tunes:
         atomic_write(str(out_p / f"tune-{t['slug']}.html"), _page(f"tune {t['slug']}", _tune_body(t, out_p), _nav(boards, None)).encode())
@@ -236,11 +237,11 @@ def build_site(results: str = "results", out: str | None = None) -> Path:
     for b in boards:
         e = b["board"]["entries"]
         top = min(e, key=lambda x: x["rank"]) if e else None
-        cards.append(f'<div class="card"><h3><a href="board-{html.escape(b["slug"])}.html">{html.escape(b["title"])}</a></h3>'
+        cards.append(f'<div class="card"><h3><a href="board-{html.escape(quote(b["slug"]))}.html">{html.escape(b["title"])}</a></h3>'
                      f'<p>{len(e)} entries; first: <b>{html.escape(top["entry"]) if top else "-"}</b>, held-out IQM '
                      f'{top["heldout_normalised"]["iqm"]["value"]:.3f}.</p><p class="note">{html.escape((b["board"].get("profile") or {}).get("description", ""))}</p></div>'
                      if top else "")  # fmt: skip
-    tcards = [f'<div class="card"><h3><a href="tune-{html.escape(t["slug"])}.html">{html.escape(t["slug"])}</a></h3>'
+    tcards = [f'<div class="card"><h3><a href="tune-{html.escape(quote(t["slug"]))}.html">{html.escape(t["slug"])}</a></h3>'
               f'<p>{html.escape(str(t["gains"].get("agent")))}, {t["gains"].get("episodes_used")} episodes; cost {t["gains"].get("cost", float("nan")):.4g}'
               f'{"; <span class=fail>FAILED</span>" if t["gains"].get("failure") else ""}.</p></div>' for t in tunes]  # fmt: skip
     body = ('<h1 id="title">stewart-gym results</h1><p class="lead">The leaderboards of the benchmark and the reproduction of the paper, '

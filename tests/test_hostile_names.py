@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ import yaml
 
 from agents.export import matlab_string
 from agents.tune import main as tune_main
-from stewart_env.files import toml_string
+from stewart_env.files import tomllib, toml_string
 from stewart_env.io import markdown_text, plot_text
 from stewart_env.machine import load_machine
 
@@ -123,8 +122,9 @@ def _hostile_results(root: Path, tune_out: Path) -> Path:
     folder = res / "evil'<b>x"
     folder.mkdir(parents=True)
     (folder / "leaderboard.json").write_text(json.dumps(board))
-    shutil.copytree(tune_out, res / "tune" / "hostile")
-    rep = res / "tune" / "hostile" / "report.md"
+    slug = f"t'{IMG}&x"  # a tune folder's name is the page's title and its figures' path
+    shutil.copytree(tune_out, res / "tune" / slug)
+    rep = res / "tune" / slug / "report.md"
     rep.write_text(rep.read_text() + f"\n\n{SCRIPT}\n\n{IMG} [x](javascript:window.__pwned=3)\n")
     return res
 

@@ -149,6 +149,21 @@ def test_the_certificate_reports_the_worst_point_of_every_requirement(cert):
         assert by_key[key]["worst"] == pick(vals), key
 
 
+def test_the_disk_margin_requirement_is_checked_at_every_point():
+    from agents.certificate import certify
+    from stewart_env.machine import load_machine
+    from stewart_env.requirements import Requirements
+
+    m = load_machine("table1")
+    poses = [m.model.home.tolist(), (m.model.home + [0.1, 0, 0, 0, 0, 0]).tolist()]
+    c = certify(m, np.full(6, 3e5), np.full(6, 2e4), Requirements(disk_margin_min=1.9), env_kwargs={"preset": "realistic"}, poses=poses, payloads=[0.0])
+    dm = [p["disk_margin"] for p in c["points"]]
+    chk = next(x for x in c["checks"] if x["key"] == "disk_margin_min")
+    assert chk["worst"] == min(dm) and chk["pass"] is False and chk["by"] == pytest.approx(min(dm) - 1.9)
+    ok = certify(m, np.full(6, 3e5), np.full(6, 2e4), Requirements(disk_margin_min=0.5 * min(dm)), env_kwargs={"preset": "realistic"}, poses=poses, payloads=[0.0])
+    assert next(x for x in ok["checks"] if x["key"] == "disk_margin_min")["pass"] is True
+
+
 def test_an_unstable_loop_fails_the_margin_requirements_whatever_its_numbers(cert):
     _, bad = cert
     assert not any(p["stable"] for p in bad["points"] if "legs" in p)
@@ -241,6 +256,10 @@ def test_task_and_gain_box_rules_hold_at_their_limits():
     import math
 
     from stewart_env.machine import MAX_PERIOD_HORIZONS, MIN_DAMPING_RATIO, check_gain_box, check_task, derived_task, load_machine
+
+    # the documented limits (docs/machines.md), written here: the boundaries below follow from them
+    assert (MIN_DAMPING_RATIO, MAX_PERIOD_HORIZONS) == (1e-3, 100.0)
+    MIN_DAMPING_RATIO, MAX_PERIOD_HORIZONS = 1e-3, 100.0
 
     m = load_machine("table1")
     model, box, task = m.model, m.gains, m.task

@@ -45,6 +45,8 @@ def test_an_empty_out_and_an_absurd_budget_are_refused(cli, capsys):
 def test_tuner_and_profile_budgets_have_a_documented_bound():
     from evaluation.profile import Profile
 
+    assert MAX_BUDGET == 10_000_000  # docs: 10 million episodes (checked first: a larger bound would run the 1e9 below)
+
     for bad in (10**9, 1e30, 0, 3000.0, True):
         with pytest.raises(ValueError, match="budget must be a whole number of episodes from 1 to 10,000,000"):
             make_tuner("random").run(bad, seed=0)
@@ -205,3 +207,15 @@ def test_stewart_tune_names_its_machines_every_file_it_wrote_and_why_a_margin_is
     assert said.count(", ") + 1 >= n_files  # every file named
     rep = (out / "report.md").read_text()
     assert 'Disk margin "-": it could not be computed (ImportError: slycot is not installed' in rep and "stewart-gym[margins]" in rep
+
+
+def test_requirements_inside_their_ranges_are_accepted():
+    """The other side of each range: a value just inside it is taken as it is."""
+    from stewart_env.machine import load_machine
+    from stewart_env.requirements import Requirements
+
+    r = Requirements(overshoot_max=1.0, peak_force_fraction_max=1.0, disk_margin_min=1.9, phase_margin_min_deg=170.0, gain_margin_min_db=99.0,
+                     settling_time_max=0.99, steady_state_error_max=0.9, payloads=(0.0, 500.0), poses=((0.0, 0.0, 1.0, 0.0, 0.0, 0.0),))  # fmt: skip
+    assert r.disk_margin_min == 1.9 and r.phase_margin_min_deg == 170.0
+    assert r.check_for(load_machine("table1")) is r
+    assert Requirements(phase_margin_min_deg=3.2).phase_margin_min_deg == 3.2  # just above pi: degrees
