@@ -34,7 +34,8 @@ MUTANTS: list[tuple[str, str, str, str, list[str]]] = [
     ("linear-gm-db-10log", "stewart_env/linear.py", "float(20 * np.log10(g))", "float(10 * np.log10(g))", [LIN]),
     ("linear-pm-largest", "stewart_env/linear.py", "k = int(np.argmin(np.abs(pm)))", "k = int(np.argmax(np.abs(pm)))", [LIN]),
     ("linear-grid-half-nyquist", "stewart_env/linear.py", "top = 0.9999 * np.pi / cl.period", "top = 0.5 * np.pi / cl.period", [LIN]),
-    ("linear-reduction-farthest", "stewart_env/linear.py", '"gain_reduction_margin": float(down.max())', '"gain_reduction_margin": float(down.min())', ["tests/test_linear.py"]),
+    ("linear-reduction-farthest", "stewart_env/linear.py", '"gain_reduction_margin": float(down.max())', '"gain_reduction_margin": float(down.min())',
+     ["tests/test_linear.py::test_a_conditionally_stable_loop_has_the_nearest_critical_factors_as_its_margins"]),
     ("linear-poles-times-T", "stewart_env/linear.py", "return np.log(ev.astype(complex)) / self.period", "return np.log(ev.astype(complex)) * self.period", [LIN]),
     ("linear-disk-skew-1", "stewart_env/linear.py", "skew=0.0)", "skew=1.0)", [LIN]),
     ("linear-gm-above-one", "stewart_env/linear.py", "up = gm[gm > 1.0]", "up = gm[gm > 0.0]", ["tests/test_linear.py"]),
@@ -50,7 +51,7 @@ MUTANTS: list[tuple[str, str, str, str, list[str]]] = [
     ("req-pm-90", "stewart_env/requirements.py", "not PHASE_MARGIN_RAD_LIMIT < v < 180:", "not PHASE_MARGIN_RAD_LIMIT < v < 90:", [UE, "tests/test_engineer.py"]),
     ("req-fraction-10", "stewart_env/requirements.py", 'if k in ("overshoot_max", "peak_force_fraction_max") and not 0 < v <= 1:',
      'if k in ("overshoot_max", "peak_force_fraction_max") and not 0 < v <= 10:', [UE]),
-    ("req-disk-never-checked", "agents/certificate.py", '"disk_margin_min": lambda pt: (pt.get("disk_margin"), None),', '"disk_margin_min": lambda pt: (None, None),', ["tests/test_engineer.py"]),
+    ("req-disk-never-checked", "agents/certificate.py", '"disk_margin_min": lambda pt: (pt.get("disk_margin"), None),', '"disk_margin_min": lambda pt: (None, None),', [P]),
     # agents/export.py
     ("export-ideal-force-0", "agents/export.py", "f\"force_limit = {'Inf' if flim is None", "f\"force_limit = {'0' if flim is None", [P]),
     ("export-delay-from-noise", "agents/export.py", "f\"sensor_delay = {float(getattr(sensor, 'delay', 0.0))!r};", "f\"sensor_delay = {float(getattr(sensor, 'length_noise', 0.0))!r};", [P]),

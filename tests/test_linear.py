@@ -134,3 +134,33 @@ def test_the_margins_are_their_textbook_definitions():
     a = dm["disk_margin"]
     assert dm["disk_gain_margin"] == pytest.approx(20 * np.log10((1 + a / 2) / (1 - a / 2)), rel=1e-9)
     assert dm["disk_phase_margin_deg"] == pytest.approx(np.degrees(2 * np.arctan(a / 2)), rel=1e-9)
+
+
+def test_a_conditionally_stable_loop_has_the_nearest_critical_factors_as_its_margins():
+    """A loop whose Nyquist curve crosses the negative real axis three times (plant
+    (s/10 + 1)^2 / ((s + 1)^3 (s/1000 + 1)^3) on leg 1, the other legs open, gain 300): stable
+    at the nominal gain, unstable between the factors 0.079 and 0.595 and above 284. The gain
+    margin is the nearest factor above 1 and the gain-reduction margin the nearest below 1,
+    each checked by the closed-loop poles on both sides of it."""
+    from stewart_env.linear import ClosedLoop
+
+    Tf = control.TransferFunction
+    G = control.ss(Tf([0.1, 1], [1]) ** 2 * Tf([1], [1, 1]) ** 3 * Tf([1], [1e-3, 1]) ** 3)
+    A0, B0, C0 = np.asarray(G.A), np.asarray(G.B), np.asarray(G.C)
+    n0 = A0.shape[0]
+    Ap = np.zeros((n0 + 5, n0 + 5))
+    Ap[:n0, :n0], Ap[n0:, n0:] = A0, -np.eye(5)
+    Bp = np.zeros((n0 + 5, 6))
+    Bp[:n0, 0], Bp[n0:, 1:] = B0[:, 0], np.eye(5)
+    Cm = np.zeros((12, n0 + 5))
+    Cm[0, :n0] = C0[0]
+
+    def loop(k):
+        return ClosedLoop(Ap, Bp, Cm, Cm[:6].copy(), np.r_[300.0 * k, np.full(5, 300.0)], np.zeros(6), None)
+
+    m = loop_margins(loop(1.0), np.logspace(-3, 5, 8000))[0]
+    assert loop(1.0).stable()
+    g, r = m["gain_margin"], m["gain_reduction_margin"]
+    assert loop(0.99 * g).stable() and not loop(1.01 * g).stable()
+    assert 0.5 < r < 1 and loop(1.01 * r).stable() and not loop(0.99 * r).stable()
+    assert not loop(0.5 * r).stable()  # the farther factor below (0.079) is not the margin
