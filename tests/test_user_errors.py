@@ -65,13 +65,14 @@ def test_resume_after_the_machine_file_was_edited_is_refused_naming_it(tmp_path,
     text = resources.files("stewart_env").joinpath("machines", "table1.toml").read_text().replace('name = "table1"', 'name = "lab"')
     m.write_text(text)
     out = tmp_path / "out"
-    assert tune_main([str(m), "--budget", "11", "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    fast = ["--no-progress", "--no-figures", "--no-certificate"]
+    assert tune_main([str(m), "--budget", "11", "--out", str(out), *fast]) == 0
     m.write_text(text.replace("platform_mass = 194.71", "platform_mass = 250.0"))
-    assert tune_main([str(m), "--budget", "22", "--out", str(out), "--no-progress", "--no-figures", "--resume"]) == 2
+    assert tune_main([str(m), "--budget", "22", "--out", str(out), *fast, "--resume"]) == 2
     err = capsys.readouterr().err
     assert f"machine file {m} changed since the checkpoint" in err
     m.write_text(text)  # put back: the run continues
-    assert tune_main([str(m), "--budget", "22", "--out", str(out), "--no-progress", "--no-figures", "--resume"]) == 0
+    assert tune_main([str(m), "--budget", "22", "--out", str(out), *fast, "--resume"]) == 0
 
 
 def test_reset_options_are_honoured_or_refused_by_name():
