@@ -18,8 +18,7 @@ from typing import Any
 
 from stewart_env.io import seed_arg
 
-from .base import check_budget
-from .run import EXIT_FAILED_RUN, RUN_FILES, _load_config, cli_call, load_config, make_tuner, run_agent  # noqa: F401 (re-exported)
+from .run import EXIT_FAILED_RUN, RUN_FILES, _load_config, check_run_args, cli_call, load_config, make_tuner, run_agent  # noqa: F401 (re-exported)
 
 def __getattr__(name: str):
     if name == "AGENTS":  # every registered tuner, third-party entry points included
@@ -59,12 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--env-kwargs is not valid JSON: {e}")
     if not isinstance(env_kwargs, dict):
         ap.error("--env-kwargs must be a JSON object")
-    try:
-        check_budget(a.budget, "--budget")
-    except ValueError as e:
-        ap.error(str(e))
-    if not a.out.strip():
-        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
+    check_run_args(ap, a.budget, a.out)
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
     if a.machine is not None:

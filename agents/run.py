@@ -22,6 +22,20 @@ EXIT_IMPORT = 3
 EXIT_INTERRUPTED = 130
 
 
+def check_run_args(ap, budget: Any, out: str | None) -> None:
+    """The commands' shared argument checks, as ``ap.error``: a ``--budget`` outside 1 to
+    :data:`agents.base.MAX_BUDGET` episodes and an empty ``--out`` (None: not given)."""
+    from .base import check_budget
+
+    if budget is not None:
+        try:
+            check_budget(budget, "--budget")
+        except ValueError as e:
+            ap.error(str(e))
+    if out is not None and not out.strip():
+        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
+
+
 def cli_call(fn: Callable[[], Any], *, interrupted: str | None = None, exits: Mapping[type, int] | None = None) -> tuple[int, Any]:
     """Run a command's work ``fn()`` and map what it raises to an exit status, printing
     ``error: <message>`` (no traceback): ``(0, value)`` when it returns. A bad value, type, file,

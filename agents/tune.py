@@ -514,17 +514,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-figures", action="store_true", help="write report.md without the PNG figures")
     a = ap.parse_args(argv)
-    from .base import check_budget
+    from .run import EXIT_FAILED_RUN, check_run_args, cli_call, load_config
 
-    try:
-        check_budget(a.budget, "--budget")
-    except ValueError as e:
-        ap.error(str(e))
-    if not a.out.strip():
-        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
+    check_run_args(ap, a.budget, a.out)
     if a.resume and a.overwrite:
         ap.error("--resume and --overwrite exclude each other")
-    from .run import EXIT_FAILED_RUN, cli_call, load_config
 
     def work():
         req = _load_requirements(a.requirements) if a.requirements else None

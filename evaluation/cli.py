@@ -35,15 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
-    if a.budget is not None:
-        from agents.base import check_budget
+    from agents.run import check_run_args
 
-        try:
-            check_budget(a.budget, "--budget")
-        except ValueError as e:
-            ap.error(str(e))
-    if a.out is not None and not a.out.strip():
-        ap.error("--out must name a directory, got an empty string (it would write into the current directory)")
+    check_run_args(ap, a.budget, a.out)
     from agents.run import cli_call
 
     from .harness import JobFailed, load_profile, run_profile

@@ -18,6 +18,7 @@ from agents.tune import main as tune_main
 from stewart_env.files import tomllib, toml_string
 from stewart_env.io import markdown_text, plot_text
 from stewart_env.machine import load_machine
+from test_site import _errors, _open, browser  # noqa: F401  (the headless-Chromium fixture, shared)
 
 RESULTS = Path(__file__).parent.parent / "results"
 #: sets window.__pwned or replaces the page title if any of it runs as markup or script
@@ -129,8 +130,7 @@ def _hostile_results(root: Path, tune_out: Path) -> Path:
     return res
 
 
-def test_the_site_shows_hostile_names_as_text_in_a_real_browser(hostile_tune, tmp_path):
-    from test_site import _errors, _open
+def test_the_site_shows_hostile_names_as_text_in_a_real_browser(hostile_tune, tmp_path, browser):
 
     pytest.importorskip("markdown")
     root, out = hostile_tune
@@ -142,32 +142,16 @@ def test_the_site_shows_hostile_names_as_text_in_a_real_browser(hostile_tune, tm
     assert any(p.name.startswith("board-") for p in pages) and any(p.name.startswith("tune-") for p in pages)
     for p in pages:
         assert "<script>window.__pwned" not in p.read_text()
-    drv = _browser()
-    try:
-        for p in pages:
-            log = _open(drv, p)
-            assert drv.execute_script("return window.__pwned === undefined"), p.name
-            assert drv.title != "pwned" and drv.title.endswith("stewart-gym results"), (p.name, drv.title)
-            assert not _errors(log), (p.name, _errors(log))
-        # the hostile entry names are on the board page, as text
-        board_page = next(p for p in pages if p.name.startswith("board-"))
-        _open(drv, board_page)
-        assert SCRIPT in drv.execute_script("return document.querySelector('#board tbody').innerText")
-    finally:
-        drv.quit()
-
-
-def _browser():
-    import os
-
-    if not (shutil.which("chromium") and shutil.which("chromedriver")):
-        if os.environ.get("CI"):
-            pytest.fail("headless Chromium is missing under CI: .ci/run must install Debian's chromium and chromium-driver")
-        pytest.skip("headless Chromium is not installed (apt-get install chromium chromium-driver); CI installs it")
-    pytest.importorskip("selenium")
-    from evaluation.site import chromium_driver
-
-    return chromium_driver(1400, 1600)
+    drv = browser
+    for p in pages:
+        log = _open(drv, p)
+        assert drv.execute_script("return window.__pwned === undefined"), p.name
+        assert drv.title != "pwned" and drv.title.endswith("stewart-gym results"), (p.name, drv.title)
+        assert not _errors(log), (p.name, _errors(log))
+    # the hostile entry names are on the board page, as text
+    board_page = next(p for p in pages if p.name.startswith("board-"))
+    _open(drv, board_page)
+    assert SCRIPT in drv.execute_script("return document.querySelector('#board tbody').innerText")
 
 
 def test_site_refuses_malformed_boards_by_name(tmp_path, capsys):
