@@ -107,7 +107,7 @@ class AskTellTuner(Tuner):
         if self._takes_budget:
             kw["budget"] = int(budget)
         if self._takes_noisy:
-            kw["noisy"] = bool(getattr(self, "noisy_task", False))
+            kw["noisy"] = bool(self.noisy_task)
         fname = getattr(self.factory, "__qualname__", None) or getattr(self.factory, "value", None) or repr(self.factory)
         try:
             obj = self.factory(**kw)

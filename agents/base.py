@@ -125,7 +125,6 @@ class RunState:
             {"episodes": self.episodes, "best_cost": self.best_cost, "batch_mean_cost": float(np.mean(costs)), "wall_time_s": wall}
         )
 
-
     def _keep_top(self, costs: np.ndarray, actions: np.ndarray) -> None:
         self.top = _merged_top(getattr(self, "top", None) or [], costs, actions)
 
@@ -227,6 +226,9 @@ class Tuner:
     #: whether the run delivers one fixed gain set (its inference value is then measured under
     #: a noisy training task); policy learners deliver their final policy
     delivers_gains = True
+    #: whether the current run's training cost is noisy (set by :meth:`run` before
+    #: :meth:`init_state`, for factories that take a ``noisy`` keyword)
+    noisy_task = False
 
     def __init__(self, **config: Any):
         unknown = set(config) - set(self.defaults)

@@ -87,15 +87,6 @@ def _TimedVecEnv(venv):
     return _timed_vec_env_class()(venv)
 
 
-def training_reset_seed(seed: int) -> int:
-    """The reset seed of an SB3 learner's first training episode in env 0 (env i: + i): the run's
-    episode seed base (:func:`agents.evaluator.episode_seed_base`), far from the held-out
-    missions' seeds 0 to 19 that the model's own seed would give."""
-    from .evaluator import episode_seed_base
-
-    return episode_seed_base(seed)
-
-
 class SB3Run:
     """A live SB3 model and the record of how it was trained, for exact checkpoints.
 
@@ -123,7 +114,9 @@ class SB3Run:
         algo, env_id, env_kwargs, seed, hp, n_envs = self.spec
         torch.set_num_threads(1)
         hp = dict(hp)
-        env_seed = training_reset_seed(seed)
+        from .evaluator import episode_seed_base
+
+        env_seed = episode_seed_base(seed)  # env i's first reset: + i, far from the held-out seeds 0 to 19
         venv = _TimedVecEnv(make_vec_env(env_id, n_envs=n_envs, seed=env_seed, env_kwargs=env_kwargs))
         policy = hp.pop("policy", "MlpPolicy")
         model = getattr(stable_baselines3, algo)(policy, venv, seed=seed, device="cpu", verbose=0, **hp)
@@ -229,7 +222,10 @@ class PPOTuner(Tuner):
         model = ps.model
         ept = self._episode_timesteps(evaluator.env_kwargs)
         per_update = self._per_update(model, ept)
-        if budget - self._reserve() - state.episodes <= 0 and ps.updates:  # the budget's episodes are used
+        # the episodes the budget has left: an update of episodes cut short by failures (the
+        # gain-schedule env) would otherwise end more episodes than its timesteps assume
+        left = budget - self._reserve() - state.episodes
+        if left <= 0 and ps.updates:  # the budget's episodes are used
             state.done = True
             return
         if model.num_timesteps + per_update > (budget - self._reserve()) * ept:  # no room for one more update
@@ -242,9 +238,6 @@ class PPOTuner(Tuner):
             state.done = True
             return
         costs, actions, infos = [], [], []
-        # the episodes the budget has left: an update of episodes cut short by failures (the
-        # gain-schedule env) would otherwise end more episodes than its timesteps assume
-        left = budget - self._reserve() - state.episodes
 
         class Collect(BaseCallback):
             def _on_step(self) -> bool:
