@@ -382,7 +382,10 @@ class Tuner:
         }  # fmt: skip
         state.selection_episodes = k * m
         state.best_action, state.best_cost = cands[i].copy(), float(C[i].mean())
-        state.best_info = {**infos[i * m], "selection_mean_cost": float(C[i].mean())}
+        # its info: a draw it completed (the run says it failed only when it failed on every draw,
+        # as a best episode that failed meant every episode had; its failures are counted above)
+        mine = infos[i * m : (i + 1) * m]
+        state.best_info = {**next((x for x in mine if x.get("failure") is None), mine[0]), "selection_mean_cost": float(C[i].mean())}
         last = state.history[-1]["best_cost"] if state.history else state.selection["best_seen"]["cost"]
         state.history.append({"episodes": state.episodes + state.selection_episodes, "best_cost": last, "selected_cost": float(C[i].mean()), "wall_time_s": state.wall_time_s})
 
