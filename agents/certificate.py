@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["default_poses", "default_payloads", "certify", "leg_step_metrics"]
+__all__ = ["default_poses", "default_payloads", "certify", "certify_margins", "leg_step_metrics"]
 
 
 def default_poses(machine) -> list[list[float]]:
@@ -66,6 +66,46 @@ def leg_step_metrics(traj, A: float, band: float) -> list[dict]:
         out.append({"leg": i + 1, "step": float(d), "overshoot": float(max(0.0, y.max() - 1.0)), "settling_time": ts,
                     "steady_state_error": float(abs(Lr[-1] - L[-1])), "peak_force": float(np.abs(traj.F[:, i]).max())})  # fmt: skip
     return out
+
+
+def certify_margins(task, kp: Any, kd: Any, *, poses=None, payloads=None) -> dict:
+    """The margin requirements of ``task.requirements`` at every pose x payload of the certificate
+    grid, each loop linearised at the equilibrium the gains hold there (as :func:`certify` does),
+    by :func:`stewart_env.margins.margins` with the refined disk margin: the dict of
+    :meth:`stewart_env.constraint.MarginConstraint.evaluate` (``feasible``,
+    ``constraint_violation``, ``constraint_shortfall``, ``margins``: the worst of each with its
+    pose index and payload). An equilibrium that cannot be held counts as an unstable loop."""
+    from stewart_env.constraint import MARGIN_REQUIREMENTS, violation
+    from stewart_env.margins import margins, plant_response
+    from stewart_env.simulator import hold_equilibrium
+
+    req, mach = task.requirements, task.machine_spec
+    kp, kd = np.broadcast_to(np.asarray(kp, float), (6,)), np.broadcast_to(np.asarray(kd, float), (6,))
+    limits = {k: v for k, v in req.limits.items() if k in MARGIN_REQUIREMENTS}
+    poses = [np.asarray(q, float) for q in (poses or req.poses or default_poses(mach))]
+    payloads = [float(p) for p in (payloads or req.payloads or default_payloads(mach))]
+    unstable = {"stable": False, **dict.fromkeys(MARGIN_REQUIREMENTS.values(), 0.0)}
+    measured, where = [], []
+    for ip, q in enumerate(poses):
+        for p in payloads:
+            model = mach.model.replace(payload=p)
+            try:
+                q_eq = hold_equilibrium(model, kp, q, gravity_compensation=task.gravity_compensation)
+                pr = plant_response(model, q_eq, actuator=task.actuator, sensor=task.sensor, control_period=task.control_period)
+                m = margins(pr, kp, kd, uniform="uniform_gain_margin_min_db" in limits, disk="disk_margin_min" in limits, accurate=True)
+            except ValueError:
+                m = unstable
+            measured.append(m)
+            where.append((ip, p))
+    total, per = violation(limits, measured)
+    worst: dict[str, Any] = {"stable": all(m["stable"] for m in measured)}
+    for key in MARGIN_REQUIREMENTS.values():
+        vals = [m.get(key) for m in measured]
+        if any(v is None for v in vals):
+            continue
+        i = int(np.argmin(vals))
+        worst[key], worst[f"{key}_pose"], worst[f"{key}_payload"] = float(vals[i]), where[i][0], where[i][1]
+    return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per}
 
 
 def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | None = None, poses=None, payloads=None, disk: bool = True) -> dict:

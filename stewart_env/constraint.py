@@ -62,18 +62,27 @@ class MarginConstraint:
 
     ``actuator``, ``sensor``, ``control_period``: the task's loop. ``evaluate(kp, kd)`` returns
     ``{"constraint_violation", "feasible", "margins"}``, ``margins`` holding the worst value of
-    each margin over the payloads, the payload where each is worst, and ``stable``. Results are
-    cached per gain set."""
+    each margin over the payloads, the payload where each is worst, and ``stable``. ``poses``
+    (6-vectors; default home only) checks every pose x payload (the certificate's grid), each
+    plant linearised at its commanded pose; then ``margins`` also names the worst pose's index.
+    Results are cached per gain set."""
 
-    def __init__(self, machine, requirements, *, actuator=None, sensor=None, control_period: float | None = None, points: int = DEFAULT_POINTS):
+    def __init__(self, machine, requirements, *, actuator=None, sensor=None, control_period: float | None = None, points: int = DEFAULT_POINTS,
+                 poses: Any = None):  # fmt: skip
         self.limits = {k: v for k, v in requirements.limits.items() if k in MARGIN_REQUIREMENTS}
         if not self.limits:
             raise ValueError(f"the requirements set no margin requirement (of {list(MARGIN_REQUIREMENTS)}): {requirements.to_dict()}")
         hi = machine.task.max_payload
         self.payloads = tuple(float(p) for p in (requirements.payloads or (0.0, 0.5 * hi, hi)))
+        # the poses (default home only: the per-episode constraint); the certificate's grid with poses=
+        home = np.asarray(machine.model.home, float)
+        self.poses = (home,) if poses is None else tuple(np.asarray(q, float) for q in poses)
+        if not self.poses or any(q.shape != (6,) or not np.all(np.isfinite(q)) for q in self.poses):
+            raise ValueError(f"poses must be finite 6-vectors (x, y, z, roll, pitch, yaw), got {poses!r}")
         self.requirements = requirements
-        self._plants = [plant_response(machine.model.replace(payload=p), actuator=actuator, sensor=sensor, control_period=control_period, points=points)
-                        for p in self.payloads]  # fmt: skip
+        self._points = [(i, p) for i in range(len(self.poses)) for p in self.payloads]  # (pose index, payload)
+        self._plants = [plant_response(machine.model.replace(payload=p), self.poses[i], actuator=actuator, sensor=sensor, control_period=control_period,
+                                       points=points) for i, p in self._points]  # fmt: skip
         self._uniform = "uniform_gain_margin_min_db" in self.limits
         self._disk = "disk_margin_min" in self.limits
 
@@ -86,7 +95,9 @@ class MarginConstraint:
             if vals[0] is None:
                 continue
             i = int(np.argmin(vals))
-            worst[key], worst[f"{key}_payload"] = float(vals[i]), self.payloads[i]
+            worst[key], worst[f"{key}_payload"] = float(vals[i]), self._points[i][1]
+            if len(self.poses) > 1:
+                worst[f"{key}_pose"] = self._points[i][0]
         return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per}
 
     def info(self, kp: Any, kd: Any) -> dict[str, Any]:
