@@ -19,7 +19,39 @@ from stewart_env.io import json_safe
 from . import stats
 from .suite import METRICS, SUITE_AGGREGATE, suite_for
 from .profile import Profile, is_fixed, spec_of
+from .certification import FAILURE_NAME, certification_task, certify_run, constrained_cost
 from .scoring import read_run_json
+
+#: the certificate's numbers in each row of ``runs`` (None on a board without requirements)
+CERTIFICATE_COLUMNS = ("passes", "worst_requirement", "gain_margin_min_db", "phase_margin_min_deg", "uniform_gain_margin_db", "disk_margin",
+                       "saturation_share", "constrained_normalised_cost")  # fmt: skip
+
+
+def _certificate_columns(cert: dict | None, constrained_norm: float | None) -> dict:
+    if cert is None:
+        return {}
+    m = cert["margins"]
+    return {"passes": bool(cert["pass"]), "worst_requirement": cert["worst_requirement"],
+            **{k: m.get(k) for k in ("gain_margin_min_db", "phase_margin_min_deg", "uniform_gain_margin_db", "disk_margin")},
+            "saturation_share": cert["saturation_share"], "constrained_normalised_cost": constrained_norm}  # fmt: skip
+
+
+def _certified_medians(certs: list[dict]) -> dict:
+    """An entry's certified numbers: the median over its runs of each margin and of the saturation
+    share, and how often each requirement is the worst one missed."""
+    out: dict[str, Any] = {}
+    for k in ("gain_margin_min_db", "phase_margin_min_deg", "uniform_gain_margin_db", "disk_margin"):
+        vals = [c["margins"][k] for c in certs if k in c["margins"]]
+        out[k] = float(np.median(vals)) if vals else None
+    sat = [c["saturation_share"] for c in certs if c.get("saturation_share") is not None]
+    out["saturation_share"] = float(np.median(sat)) if sat else None
+    out["stable_share"] = float(np.mean([bool(c["margins"]["stable"]) for c in certs]))
+    missed: dict[str, int] = {}
+    for c in certs:
+        if c["worst_requirement"]:
+            missed[c["worst_requirement"]] = missed.get(c["worst_requirement"], 0) + 1
+    out["worst_requirement_counts"] = missed
+    return out
 
 
 class _Record(Mapping):
@@ -76,8 +108,15 @@ class BoardEntry(_Record):
     per_mission: dict
     anytime: dict | None = None
     curve: dict | None = None
+    #: on a board whose training task has margin requirements (evaluation.certification): the
+    #: held-out estimates with every run scored as it is, whether or not its gains pass (the
+    #: headline ``heldout_normalised`` scores a failing run like a stroke failure), the share of
+    #: runs whose gains pass, and the medians over runs of the certified margins
+    heldout_normalised_unconstrained: dict | None = None
+    feasible_share: float | None = None
+    certified: dict | None = None
     rank: int = 0
-    _optional = ("anytime", "curve", "training_distribution_cost", "compile_s")
+    _optional = ("anytime", "curve", "training_distribution_cost", "compile_s", "heldout_normalised_unconstrained", "feasible_share", "certified")
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,8 +270,17 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         d = os.path.join(runs_root, agent, f"seed-{seed}")
         res = read_run_json(os.path.join(d, "result.json"))
         sc = read_run_json(os.path.join(d, "scores.json"))
-        runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}, "compile_s": sc.get("compile_s")})
+        runs.setdefault(agent, []).append({"seed": seed, "result": res, "scores": sc["scores"], "anytime": sc.get("anytime") or {}, "compile_s": sc.get("compile_s"),
+                                           "certificate": sc.get("certificate"), "dir": d})  # fmt: skip
     ref = np.array([runs[profile.reference][0]["scores"][n]["cost"] for n in names])
+    # the margin requirements of the training task: every run certified, a failing one scored as a failure
+    constrained = certification_task(profile.train_env) is not None
+    if constrained:
+        penalty = np.array([constrained_cost(profile.train_env, kw) for _, _, kw in suite])
+        for rs in runs.values():
+            for r in rs:
+                if r["certificate"] is None:  # a run stored before the board certified (not rescored): certified here, not stored
+                    r["certificate"] = certify_run(r["result"], r["dir"])
     from stewart_env.envs.task import TaskConfig
 
     t_train = TaskConfig.build(**profile.train_env).t_end  # simulated seconds per training episode
@@ -243,7 +291,12 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
     mats = {}
     for agent, rs in runs.items():
         cost = np.array([[r["scores"][n]["cost"] for n in names] for r in rs])
-        norm = cost / ref
+        raw_norm = cost / ref
+        if constrained:  # a run whose gains fail the requirements: every mission scored as a failure at t = 0
+            ok = np.array([bool(r["certificate"]["pass"]) for r in rs])
+            norm = np.where(ok[:, None], cost, penalty[None, :]) / ref
+        else:
+            norm = raw_norm
         mats[agent] = norm
         reps = profile.bootstrap_reps
         e = {
@@ -277,6 +330,10 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
                 for j, n in enumerate(names)
             },
         }
+        if constrained:
+            e["heldout_normalised_unconstrained"] = heldout_estimates(profile, raw_norm[:, 1:], reps=reps)
+            e["feasible_share"] = float(np.mean(ok))
+            e["certified"] = _certified_medians([r["certificate"] for r in rs])
         if not is_fixed(agent):
             e["anytime"] = _anytime_entry(profile, agent, rs, names, ref, reps)
             grid = np.unique(np.linspace(0, profile.budget_of(agent), 21)[1:].round())
@@ -296,8 +353,8 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         {"entry": a, "seed": r["seed"], "mission": n, "group": groups[n], **{m: r["scores"][n][m] for m in METRICS},
          "normalised_cost": float(r["scores"][n]["cost"] / ref[j]), "failure": r["scores"][n]["failure"],
          "episodes_used": r["result"]["episodes_used"], "wall_time_s": r["result"]["wall_time_s"],
-         "kp": r["result"]["kp"], "kd": r["result"]["kd"]}
-        for a, rs in runs.items() for r in rs for j, n in enumerate(names)
+         "kp": r["result"]["kp"], "kd": r["result"]["kd"], **_certificate_columns(r["certificate"], float(mats[a][i, j]) if constrained else None)}
+        for a, rs in runs.items() for i, r in enumerate(rs) for j, n in enumerate(names)
     ]  # fmt: skip
     fixed_target = _fixed_target(profile, runs)
     weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
@@ -326,5 +383,12 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
             "protocol": "multi" if (profile.train_env or {}).get("distribution") else "single",
             "sources": TaskConfig.build(**profile.train_env).sources,
             "ci": "95 % stratified percentile bootstrap over runs",
+            **({"constraint": {
+                "requirements": certification_task(profile.train_env).requirements.limits,
+                "where": "each run's delivered gains on the nominal training machine at home, at each requirement payload, loops linearised at the "
+                         "equilibrium the gains hold (agents.certificate.certify_margins); a schedule's frozen gain sets, the worst",
+                "headline": "heldout_normalised: a run whose gains fail any requirement scores, on every mission, the cost of a stroke failure at "
+                            "t = 0 there; heldout_normalised_unconstrained: every run as it scored",
+                "failure": FAILURE_NAME}} if constrained else {}),
         },
     })

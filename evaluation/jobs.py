@@ -178,7 +178,7 @@ def _run_profile_locked(profile, out, backend, address, workers, progress, max_j
         d = os.path.join(runs_root, rec["agent"], f"seed-{rec['seed']}")
         atomic_json(os.path.join(d, "result.json"), rec["result"])
         atomic_json(os.path.join(d, "scores.json"), {"scores": rec["scores"], "anytime": rec.get("anytime", {}), "job_wall_time_s": rec["job_wall_time_s"],
-                                                     "compile_s": rec.get("compile_s")})  # fmt: skip
+                                                     "compile_s": rec.get("compile_s"), **({"certificate": rec["certificate"]} if "certificate" in rec else {})})  # fmt: skip
         n_done += 1
         if bar is not None:
             bar.update(1)

@@ -31,14 +31,38 @@ def leaderboard_markdown(board: dict) -> str:
         "| rank | entry | kind | runs | held-out IQM | held-out median | held-out mean | training-task cost (IQM) | failures | episodes | simulated (s) | wall (s) | overhead (s) | compile (s) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    con = (board["protocol"] or {}).get("constraint")
+    if con:
+        lines[-2] = lines[-2].replace("| held-out IQM |", "| held-out IQM (constrained) | feasible | held-out IQM (unconstrained) |")
+        lines[-1] += " --- | --- |"
+        lines.insert(-3, "")
+        lines.insert(-3, "The headline is the **constrained** score: a run whose delivered gains miss any stability-margin requirement of the training task "
+                     f"({_requirements_text(con['requirements'])}; {con['where']}) scores, on every mission, the cost of a stroke failure at t = 0 there. "
+                     "`feasible`: the share of the entry's runs whose gains meet every requirement; the unconstrained IQM scores every run as it is. "
+                     "Median, mean and the rest are constrained as well.")  # fmt: skip
     for e in board["entries"]:
         h = e["heldout_normalised"]
         comp = "-" if e.get("compile_s") is None else f"{e['compile_s']:.1f}"
+        extra = f" {100 * e['feasible_share']:.0f} % | {_fmt(e['heldout_normalised_unconstrained']['iqm'])} |" if con else ""
         lines.append(
-            f"| {e['rank']} | {_t(e['entry'])} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} | {_fmt(h['median'])} | {_fmt(h['mean'])} | "
+            f"| {e['rank']} | {_t(e['entry'])} | {e['kind']} | {e['n_runs']} | {_fmt(h['iqm'])} |{extra} {_fmt(h['median'])} | {_fmt(h['mean'])} | "
             f"{_fmt(e['training_cost']['iqm'], 4)} | {e['failures']} | {e['episodes_used']:.0f} | {e.get('simulated_s', 0.0):.0f} | "
             f"{e['wall_time_s']:.1f} | {e.get('overhead_s', 0.0):.1f} | {comp} |"
         )
+    if con:
+        lines += ["", "## Certification: the delivered gains' margins", "",
+                  "Medians over each entry's runs of its gains' smallest per-leg gain margin (dB) and phase margin (deg), the gain margin of all "
+                  "six legs scaled together (dB), the disk margin, and the saturation share (the fraction of the training step's samples at which "
+                  "a leg's command is at the force limit; fixed gains only, - for schedules). Every run's numbers are in `leaderboard.json` "
+                  "(`runs`) and `leaderboard.csv`.", "",
+                  "| entry | feasible | gain margin (dB) | phase margin (deg) | all-legs gain margin (dB) | disk margin | saturation share | worst requirement missed (runs) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        for e in board["entries"]:
+            c = e["certified"]
+            f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
+            missed = ", ".join(f"{_t(k)} {n}" for k, n in sorted(c["worst_requirement_counts"].items())) or "-"
+            lines.append(f"| {_t(e['entry'])} | {100 * e['feasible_share']:.0f} % | {f(c['gain_margin_min_db'])} | {f(c['phase_margin_min_deg'], 1)} | "
+                         f"{f(c['uniform_gain_margin_db'])} | {f(c['disk_margin'], 3)} | {f(c['saturation_share'], 3)} | {missed} |")  # fmt: skip
     noisy = [e for e in board["entries"] if e.get("training_distribution_cost")]
     if noisy:
         lines += ["", "## The training distribution: what the delivered gains cost", "",
@@ -122,6 +146,16 @@ def leaderboard_markdown(board: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _requirements_text(limits: dict) -> str:
+    from stewart_env.requirements import REQUIREMENT_LIMITS
+
+    out = []
+    for k, v in limits.items():
+        kind, what, unit = REQUIREMENT_LIMITS[k]
+        out.append(f"{what} {'>=' if kind == 'min' else '<='} {v:g}{(' ' + unit) if unit and unit != '1' else ''}")
+    return ", ".join(out)
+
+
 def run_versions_lines(rv: dict | None) -> list[str]:
     """What the report says of runs made with other library versions than the board's (none
     when every run recorded the board's versions)."""
@@ -146,11 +180,14 @@ def leaderboard_csv(board: dict) -> str:
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(CSV_FIELDS)
+    from .board import CERTIFICATE_COLUMNS
+
+    fields = CSV_FIELDS + (CERTIFICATE_COLUMNS if (board.get("protocol") or {}).get("constraint") else ())
+    w.writerow(fields)
     machine = (board.get("machine") or {}).get("name", "table1")
     for r in board["runs"]:
         r = {**r, "machine": machine}
-        w.writerow([("" if r[k] is None else repr(r[k]) if isinstance(r[k], float) else r[k]) for k in CSV_FIELDS])
+        w.writerow([("" if r[k] is None else repr(r[k]) if isinstance(r[k], float) else r[k]) for k in fields])
     return buf.getvalue()
 
 

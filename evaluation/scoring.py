@@ -10,8 +10,9 @@ import time
 
 from stewart_env.io import atomic_json, json_safe
 
-from .suite import METRICS, SHARED_TASK_KEYS, suite_for
+from .certification import certification_task, certify_run
 from .profile import is_fixed, spec_of
+from .suite import METRICS, SHARED_TASK_KEYS, suite_for
 
 
 def score_entry(result: dict, run_dir: str, suite: str = "paper", policy=None) -> dict[str, dict]:
@@ -106,7 +107,11 @@ def run_job(agent: str, seed: int, budget: int, config: dict, train_env: dict, r
     result = run_agent(agent, b, seed, run_dir, resume=None, config=config, env_kwargs=train_env, progress=False)
     scores = score_entry(result, run_dir, suite)
     anytime = anytime_scores(result, run_dir, suite)
-    return {"agent": agent, "seed": seed, "result": result, "scores": scores, "anytime": anytime, "job_wall_time_s": time.perf_counter() - t, "compile_s": compile_s}
+    rec = {"agent": agent, "seed": seed, "result": result, "scores": scores, "anytime": anytime, "job_wall_time_s": time.perf_counter() - t, "compile_s": compile_s}
+    cert = certify_run(result, run_dir, train_env)  # not in the run's wall time: the board's check, not the tuner's work
+    if cert is not None:
+        rec["certificate"] = cert
+    return rec
 
 
 
@@ -159,10 +164,17 @@ def _rescore_if_needed(d: str, suite: str) -> None:
     names = [n for n, _, _ in suite_for(suite, machine)]
     if not isinstance(sc.get("scores"), dict):
         raise ValueError(f"{os.path.join(d, 'scores.json')} is corrupt: it has no scores table; delete it to score that run again")
-    if all(n in sc["scores"] and all(m in sc["scores"][n] for m in METRICS) for n in names):
+    complete = all(n in sc["scores"] and all(m in sc["scores"][n] for m in METRICS) for n in names)
+    # a run of a task with margin requirements recorded before the board certified its gains
+    uncertified = "certificate" not in sc and certification_task(result.get("env_kwargs") or {}) is not None
+    if complete and not uncertified:
         return
     t = time.perf_counter()
-    sc["scores"] = score_entry(result, d, suite)
-    sc["rescored_s"] = time.perf_counter() - t
+    if not complete:
+        sc["scores"] = score_entry(result, d, suite)
+        sc["rescored_s"] = time.perf_counter() - t
+    if uncertified:
+        sc["certificate"] = certify_run(result, d)
     atomic_json(os.path.join(d, "scores.json"), sc)
-    print(f"rescored {d} (its scores lacked metrics of this version)", flush=True)
+    print(f"rescored {d} (its scores lacked " + " and ".join(w for w, x in (("metrics of this version", not complete), ("a certificate", uncertified)) if x) + ")",
+          flush=True)  # fmt: skip

@@ -18,6 +18,7 @@
   entries.map((e) => e.entry).sort().forEach((n, i) => (colour[n] = PALETTE[i % PALETTE.length]));
 
   // ------------------------------------------------------------------ the board table
+  const constrained = !!(B.protocol && B.protocol.constraint);
   const cols = [
     { key: "rank", label: "rank", get: (e) => e.rank, d: 0 },
     { key: "entry", label: "entry", get: (e) => e.entry, text: true },
@@ -25,9 +26,18 @@
     { key: "returns", label: "returns", get: (e) => e.returns, text: true },
     { key: "budget", label: "budget", get: (e) => e.budget, d: 0 },
     { key: "episodes", label: "episodes", get: (e) => e.episodes_used, d: 0 },
-    { key: "heldout", label: "held-out IQM [95 % CI]", get: (e) => e.heldout_normalised.iqm.value, ci: (e) => e.heldout_normalised.iqm, d: 3 },
-    { key: "training", label: "training-task cost [95 % CI]", get: (e) => e.training_cost.iqm.value, ci: (e) => e.training_cost.iqm, d: 4 },
+    { key: "heldout", label: constrained ? "held-out IQM, constrained [95 % CI]" : "held-out IQM [95 % CI]", get: (e) => e.heldout_normalised.iqm.value,
+      ci: (e) => e.heldout_normalised.iqm, d: 3 },
   ];
+  if (constrained) {  // the margin requirements: each entry's feasible share and its score with every run as it is
+    cols.push({ key: "feasible", label: "feasible (%)", get: (e) => (e.feasible_share === undefined || e.feasible_share === null ? null : 100 * e.feasible_share), d: 0 });
+    cols.push({ key: "unconstrained", label: "held-out IQM, unconstrained [95 % CI]", get: (e) => e.heldout_normalised_unconstrained.iqm.value,
+                ci: (e) => e.heldout_normalised_unconstrained.iqm, d: 3 });
+    cols.push({ key: "disk", label: "disk margin (median)", get: (e) => (e.certified ? e.certified.disk_margin : null), d: 3 });
+  }
+  cols.push(
+    { key: "training", label: "training-task cost [95 % CI]", get: (e) => e.training_cost.iqm.value, ci: (e) => e.training_cost.iqm, d: 4 },
+  );
   groups.forEach((g) => cols.push({ key: "group:" + g, label: g, get: (e) => (e.groups && e.groups[g] ? e.groups[g].value : null),
                                      ci: (e) => (e.groups ? e.groups[g] : null), d: 3 }));
   if (hasSag) cols.push({ key: "sag", label: "static sag", get: (e) => e.static_sag, d: 4 });
