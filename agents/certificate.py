@@ -239,14 +239,14 @@ class RequirementPenalty:
     settling time, steady-state error, peak force against the limit, or the step's first
     command ``Kp A + F_static`` where it is larger: the applied force saturates at the limit,
     which would leave the search no slope above it) and the margin requirements (each leg's gain
-    and phase margin, the uniform gain margin, the disk margin) of the linear loop at home at each
-    of the requirements' payloads (:class:`stewart_env.constraint.MarginConstraint`, the
-    environments' own constraint) are compared with the limits; a requirement missed by a
+    and phase margin, the uniform gain margin, the disk margin) of the linear loop at every pose x
+    payload of the certificate's grid (the requirements' ``poses`` or :func:`default_poses`, and
+    their payloads; :class:`stewart_env.constraint.MarginConstraint` with ``poses``, each loop
+    linearised at its commanded pose) are compared with the limits; a requirement missed by a
     fraction ``v`` of its limit (``(value - limit) / limit`` for a maximum, ``(limit - value) /
     limit`` for a minimum, the worst payload for a margin) adds ``weight * v`` to the cost
     (``weight`` = 10: a 10 % miss costs as much as the whole response of mid-range gains). An
-    unstable linear loop adds ``weight`` per margin requirement. Home is the tuning's proxy for
-    the workspace, which the certificate then checks at every pose; the tracking error is not
+    unstable linear loop adds ``weight`` per margin requirement. The tracking error is not
     penalised (it needs the circle's simulation), and the step's metrics only at the nominal
     payload (penalising the heaviest payload's peak command as well was measured to do worse on
     Table I: Kp fell to 1.5e4 N/m and the overshoot at 500 kg rose to 45 %)."""
@@ -259,7 +259,7 @@ class RequirementPenalty:
         self.requirements = requirements
         self.weight = float(weight)
         self.spec = {"limits": self.limits, "weight": self.weight,
-                     "where": "nominal step and its peak command; the margins at home at each requirement payload (stewart_env.constraint)"}  # fmt: skip
+                     "where": "nominal step and its peak command; the margins at every pose x payload of the certificate grid (stewart_env.constraint)"}  # fmt: skip
         self._setup()
 
     def _setup(self) -> None:
@@ -274,7 +274,9 @@ class RequirementPenalty:
         self._constraint = None
         if set(self.limits) & set(MARGIN_REQUIREMENTS):
             try:
-                self._constraint = MarginConstraint(t.machine_spec, self.requirements, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
+                poses = self.requirements.poses or default_poses(t.machine_spec)  # the certificate's grid, so a feasible set certifies
+                self._constraint = MarginConstraint(t.machine_spec, self.requirements, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period,
+                                                    poses=poses)  # fmt: skip
             except ValueError as e:  # no exact linear loop (a delay that is no whole number of periods): the certificate says so
                 self.spec["margins_not_penalised"] = str(e)
 

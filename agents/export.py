@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ROS2_PID_SCHEMA_COMMIT", "ros2_pid_parameters", "ros2_pid_yaml", "matlab_script", "matlab_string", "SIGN_CONVENTION"]
+__all__ = ["ROS2_PID_SCHEMA_COMMIT", "ros2_pid_parameters", "ros2_pid_yaml", "matlab_script", "matlab_string", "SIGN_CONVENTION", "verdict_lines"]
 
 ROS2_PID_SCHEMA_COMMIT = "d7fa79acc37789c6da240f62c325dfe2891252f2"
 SIGN_CONVENTION = "force = Kp (L_ref - L) + Kd (dL_ref - dL): force in N (positive extends the leg), L the length of leg i (m) from base joint i to platform joint i"
@@ -53,8 +53,22 @@ def ros2_pid_yaml(gains: dict, joints: list[str] | None = None, node: str = "pid
         head.append(f"# Tuned for a controller sampled every {gains['control_period']:g} s: run the controller manager at {1 / gains['control_period']:g} Hz.")
     if gains.get("failure"):
         head.append(f"# FAILED: the best rollout failed ({_one_line(gains['failure'])}); do not use these gains.")
+    head += [f"# {line}" for line in verdict_lines(gains)]
     body = yaml.safe_dump(ros2_pid_parameters(gains, joints, node), sort_keys=False, default_flow_style=False)
     return "\n".join(head) + "\n" + body
+
+
+def verdict_lines(gains: dict) -> list[str]:
+    """The requirements' verdict of a ``gains.json`` dict as comment lines (none without
+    requirements): PASSED over the workspace grid, or FAILED with the worst requirement."""
+    v = gains.get("verdict")
+    if v is None:
+        return []
+    if v == "PASSED":
+        return ["Requirements: PASSED at every pose x payload of the certificate's workspace grid (certificate.json)."]
+    w = gains.get("worst_requirement") or {}
+    return [f"Requirements: FAILED over the certificate's workspace grid; worst: {_one_line(w.get('text', w.get('key', '?')))}. "
+            "Do not use these gains where the requirements matter (certificate.json, report.md)."]
 
 
 def _one_line(s: Any) -> str:
@@ -97,7 +111,11 @@ def matlab_script(gains: dict, machine, actuator=None, sensor=None) -> str:
          "% Generated: edit the tuning, not this file.", ""]  # fmt: skip
     if gains.get("failure"):
         L += [f"% FAILED: the best rollout failed ({_one_line(gains['failure'])}); do not use these gains.", ""]
+    if verdict_lines(gains):
+        L += [f"% {line}" for line in verdict_lines(gains)] + [""]
     L += [f"Kp = {_m(gains['kp'])};  % N/m, legs 1..6", f"Kd = {_m(gains['kd'])};  % N s/m", ""]
+    if gains.get("verdict"):
+        L += [f"requirements_verdict = {matlab_string(gains['verdict'])};  % PASSED or FAILED over the certificate's workspace grid", ""]
     L += ["% the machine (stewart-gym machine file fields)", f"machine_name = {matlab_string(mo.name)};"]
     for k in ("base_joints", "platform_joints", "lower_mass", "lower_com", "lower_inertia", "upper_mass", "upper_com", "upper_inertia",
               "platform_mass", "platform_inertia", "payload", "stroke", "gravity", "home"):  # fmt: skip

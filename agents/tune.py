@@ -117,7 +117,7 @@ def tune(
         "budget": int(budget),
         "episodes_used": int(res["episodes_used"]),
         "objective": ("mean cost of the robust task set" if robust else "cost of the nominal step (StewartPD-v1)")
-        + (" + requirement penalty (10 x relative violations: the step; the margins at home at each payload)" if penalty is not None else ""),
+        + (" + requirement penalty (10 x relative violations: the step; the margins at every pose x payload of the certificate grid)" if penalty is not None else ""),
         "tasks": tasks or [{}],
         "cost": float(res["cost"]),
         "kp": [float(v) for v in res["kp"]],
@@ -138,6 +138,8 @@ def tune(
         atomic_json(os.path.join(out, "certificate.json"), cert)
         gains["requirements"] = cert["checks"]
         gains["requirements_passed"] = cert["passed"] if req is not None and not req.empty else None
+        gains["verdict"] = None if gains["requirements_passed"] is None else "PASSED" if cert["passed"] else "FAILED"
+        gains["worst_requirement"] = worst_requirement(cert["checks"])
         gains["margins"] = {"gain_margin_min_db": min((p["gain_margin_min_db"] for p in cert["points"] if "gain_margin_min_db" in p), default=None),
                             "phase_margin_min_deg": min((p["phase_margin_min_deg"] for p in cert["points"] if "phase_margin_min_deg" in p), default=None),
                             "disk_margin_min": min((p["disk_margin"] for p in cert["points"] if p.get("disk_margin") is not None), default=None),
@@ -151,6 +153,23 @@ def tune(
     atomic_write(os.path.join(out, "gains.m"), matlab_script(gains, mach, task.actuator, task.sensor).encode())
     write_report(mach, spec, gains, out, figures=figures, certificate=cert)
     return gains
+
+
+def worst_requirement(checks: list[dict]) -> dict | None:
+    """The failed requirement missed by the largest fraction of its limit (``{"key", "worst",
+    "limit", "shortfall", "text"}``; a requirement failed for an unstable loop or a failed step
+    counts as missed by all of it), or None when none failed."""
+    worst = None
+    for c in checks:
+        if c.get("pass") is not False:
+            continue
+        lim, v = c.get("limit"), c.get("worst")
+        frac = 1.0 if (v is None or c.get("note") or not lim) else abs(v - lim) / abs(lim)
+        if worst is None or frac > worst["shortfall"]:
+            where = "" if c.get("pose_index") is None else f" at pose {c['pose_index']}, {c['payload']:g} kg"
+            text = (f"{c['key']} {v:.6g} against {lim:g}{where}" if v is not None else f"{c['key']} against {lim:g}") + (f" ({c['note']})" if c.get("note") else "")
+            worst = {"key": c["key"], "worst": v, "limit": lim, "shortfall": float(frac), "text": text}
+    return worst
 
 
 def _comment(v: str) -> str:
@@ -174,7 +193,14 @@ def gains_toml(g: dict) -> str:
     ]
     if g.get("failure"):
         lines.append(f"# FAILED: the best rollout failed ({_comment(g['failure'])}); do not use these gains on a machine.")
+    from .export import verdict_lines
+
+    lines += [f"# {_comment(line)}" for line in verdict_lines(g)]
     lines += [f"machine = {toml_string(g['machine'])}", f"agent = {toml_string(g['agent'])}", f"cost = {float(g['cost'])!r}"]
+    if g.get("verdict"):
+        lines.append(f"requirements = {toml_string(g['verdict'])}")
+        if g.get("worst_requirement"):
+            lines.append(f"worst_requirement = {toml_string(g['worst_requirement']['key'])}")
     if g.get("failure"):
         lines.append(f"failure = {toml_string(g['failure'])}")
     for i, (kp, kd) in enumerate(zip(g["kp"], g["kd"]), start=1):
@@ -408,6 +434,8 @@ def _certificate_sections(cert: dict, machine, fig_dir: str | None, S: float) ->
         L.append(f"| {c['what']} ({c['key']}) | {_fmt_req(c['key'], c['limit'], S)} | {_fmt_req(c['key'], c['worst'], S)} | {where} | {res} |")
     if req_set:
         failed = [c for c in req_set if c["pass"] is False]
+        w = worst_requirement(cert["checks"])
+        L += ["", "**Verdict: PASSED** over the grid." if not failed else f"**Verdict: FAILED**; worst: {markdown_text(w['text'])}."]
         L += ["", ("All requirements are met everywhere on the grid." if not failed else
                    "Not met: " + "; ".join(f"{c['what']} ({_fmt_req(c['key'], c['worst'], S)} against {_fmt_req(c['key'], c['limit'], S)})" for c in failed) + ".")]  # fmt: skip
     else:
@@ -416,23 +444,74 @@ def _certificate_sections(cert: dict, machine, fig_dir: str | None, S: float) ->
           "Each leg's loop broken at its actuator with the other five closed (python-control's `stability_margins` on the linearised loop: "
           "the mass matrix and gravity's stiffness at the rest pose, the actuator lag, the sensor delay and the zero-order-hold controller); "
           "the disk margin is the multi-loop one (all six loops at once).", "",
-          "| pose | payload (kg) | stable | smallest gain margin (dB, leg) | smallest phase margin (deg) | disk margin |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+          "| pose | payload (kg) | stable | smallest gain margin (dB, leg) | smallest phase margin (deg) | all-legs gain margin (dB) | disk margin |",
+          "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for p in cert["points"]:
         if "legs" not in p:
-            L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | no linear model: {p.get('linear_error', '')} | - | - | - |")
+            L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | no linear model: {p.get('linear_error', '')} | - | - | - | - |")
             continue
         dm = "-" if p.get("disk_margin") is None else f"{p['disk_margin']:.3f}"
+        um = "-" if p.get("uniform_gain_margin_db") is None else f"{p['uniform_gain_margin_db']:.2f}"
         L.append(f"| {p['pose_index']} {_pose_str(p['pose'])} | {p['payload']:g} | {'yes' if p['stable'] else '**no**'} | "
-                 f"{p['gain_margin_min_db']:.2f} (leg {p['worst_leg']}) | {p['phase_margin_min_deg']:.1f} | {dm} |")
+                 f"{p['gain_margin_min_db']:.2f} (leg {p['worst_leg']}) | {p['phase_margin_min_deg']:.1f} | {um} | {dm} |")
     why = next((p["disk_margin_error"] for p in cert["points"] if p.get("disk_margin_error")), None)
     if why is not None:  # a "-" says why
         L += ["", f"Disk margin \"-\": it could not be computed ({markdown_text(why)})."]
-    if fig_dir is not None and cert["worst_loop"] is not None:
-        _certificate_figures(cert, machine, fig_dir)
+    if cert["worst_loop"] is not None:
         w = cert["worst_loop"]
+        a = worst_loop_analysis(cert, machine)
         L += ["", f"The smallest gain margin is at pose {w['pose_index']} {_pose_str(w['pose'])} with {w['payload']:g} kg, leg {w['leg']}.", "",
-              "![gain margin over the workspace](figures/margin_map.png)", "", "![Bode plot of the worst loop](figures/bode_worst_loop.png)"]  # fmt: skip
+              "## The worst loop", "",
+              f"There the sensitivity peak of all six loops together is Ms = {a['ms']:.3f} (the largest singular value of S = (I + L)^-1 over "
+              f"frequency, at {a['ms_frequency']:.4g} rad/s) and leg {w['leg']}'s own is {a['ms_leg']:.3f} (Astrom and Hagglund's robust range: "
+              "Ms 1.4 to 2.0). Its least damped closed-loop poles (a sampled loop's poles mapped by s = ln(z) / T; the delay line's poles at "
+              "z = 0 left out):", "",
+              "| frequency (rad/s) | frequency (Hz) | damping ratio |", "| --- | --- | --- |"]  # fmt: skip
+        L += [f"| {f:.4g} | {f / (2 * np.pi):.4g} | {z:.3f} |" for f, z in a["poles"]]
+        if fig_dir is not None:
+            _certificate_figures(cert, machine, fig_dir)
+            L += ["", "![gain margin over the workspace](figures/margin_map.png)", "", "![Bode plot of the worst loop](figures/bode_worst_loop.png)", "",
+                  "![Nyquist plot of the worst loop](figures/nyquist_worst_loop.png)"]  # fmt: skip
     return L + [""]
+
+
+def _worst_closed_loop(cert: dict, machine):
+    from stewart_env.linear import closed_loop
+    from stewart_env.simulator import hold_equilibrium
+
+    w, t, g = cert["worst_loop"], cert["task"], cert["gains"]
+    model = machine.model.replace(payload=w["payload"])
+    q_eq = hold_equilibrium(model, g["kp"], w["pose"])
+    return closed_loop(model, g["kp"], g["kd"], q_eq, actuator=t["actuator"], sensor=t["sensor"], control_period=t["control_period"])
+
+
+def worst_loop_analysis(cert: dict, machine, n_poles: int = 6, points: int = 4000) -> dict:
+    """At the certificate's worst loop: the multi-loop sensitivity peak ``Ms`` (the largest
+    singular value of ``(I + L)^-1`` on ``points`` log-spaced frequencies up to the Nyquist
+    frequency), the worst leg's own ``1 / min |1 + L_i|``, and the ``n_poles`` least damped
+    closed-loop poles as (frequency rad/s, damping ratio), one per conjugate pair."""
+    import warnings
+
+    cl = _worst_closed_loop(cert, machine)
+    T = cl.period
+    om = np.logspace(-1, np.log10(0.9999 * np.pi / T if T else 1e5), points)
+    z = np.exp(1j * om * T) if T else 1j * om
+    n = cl.Ap.shape[0]
+    KC = cl.K @ cl.Cm
+    peaks = np.empty(om.size)
+    for k, zk in enumerate(z):
+        Lw = KC @ np.linalg.solve(zk * np.eye(n) - cl.Ap, cl.Bp)  # the loop broken at the six actuators
+        peaks[k] = np.linalg.svd(np.linalg.inv(np.eye(6) + Lw), compute_uv=False)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        Hl = np.asarray(cl.leg_loop(cert["worst_loop"]["leg"] - 1).frequency_response(om).fresp).ravel()
+    s = cl.poles()
+    s = s[s.imag >= 0]
+    wn = np.abs(s)
+    zeta = np.where(wn > 0, -s.real / np.where(wn > 0, wn, 1.0), 1.0)
+    order = np.argsort(zeta)[:n_poles]
+    return {"ms": float(peaks.max()), "ms_frequency": float(om[int(np.argmax(peaks))]), "ms_leg": float(1.0 / np.abs(1.0 + Hl).min()),
+            "poles": [(float(wn[i]), float(zeta[i])) for i in order]}  # fmt: skip
 
 
 def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
@@ -443,8 +522,7 @@ def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from stewart_env.linear import closed_loop, frequency_grid
-    from stewart_env.simulator import hold_equilibrium
+    from stewart_env.linear import frequency_grid
 
     os.makedirs(fig_dir, exist_ok=True)
     P, W = cert["poses"], cert["payloads"]
@@ -466,11 +544,7 @@ def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
     atomic_savefig(fig, os.path.join(fig_dir, "margin_map.png"), dpi=110)
     plt.close(fig)
     w = cert["worst_loop"]
-    t = cert["task"]
-    model = machine.model.replace(payload=w["payload"])
-    g = cert["gains"]
-    q_eq = hold_equilibrium(model, g["kp"], w["pose"])
-    cl = closed_loop(model, g["kp"], g["kd"], q_eq, actuator=t["actuator"], sensor=t["sensor"], control_period=t["control_period"])
+    cl = _worst_closed_loop(cert, machine)
     om = frequency_grid(cl)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -485,6 +559,21 @@ def _certificate_figures(cert: dict, machine, fig_dir: str) -> None:
     a1.set_title(f"leg {w['leg']}'s loop (the others closed) at pose {w['pose_index']}, {w['payload']:g} kg")
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(fig_dir, "bode_worst_loop.png"), dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(H.real, H.imag, lw=1.2, label="L(jw), w > 0")
+    ax.plot(H.real, -H.imag, lw=0.8, ls="--", color="C0", alpha=0.6, label="w < 0")
+    ax.plot([-1], [0], "rx", ms=9, label="-1")
+    ph = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(np.cos(ph), np.sin(ph), color="k", lw=0.5, alpha=0.5)  # the unit circle: gain crossovers
+    r = max(2.5, 1.2 / max(1e-9, float(np.abs(1.0 + H).min())))
+    ax.set(xlim=(-r, r), ylim=(-r, r), xlabel="Re L", ylabel="Im L", aspect="equal")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"Nyquist: leg {w['leg']}'s loop at pose {w['pose_index']}, {w['payload']:g} kg")
+    fig.tight_layout()
+    atomic_savefig(fig, os.path.join(fig_dir, "nyquist_worst_loop.png"), dpi=110)
     plt.close(fig)
 
 

@@ -24,7 +24,9 @@ def leaderboard_markdown(board: dict) -> str:
         f"Budget {p['budget']} episodes per run on the training task ({board['protocol']['training_task']}), seeds {p['seeds']}; "
         f"every entry scored on {len(board['missions']) - 1} held-out missions (suite `{p.get('suite', 'paper')}`). "
         f"Score: eq. 16 cost divided by the `{p['reference']}` entry's cost on "
-        "the same mission (lower is better; 1 = the paper's gains). Ranked by the "
+        "the same mission (lower is better; 1 = "
+        + {"paper": "the paper's gains", "model": "the `model` entry's loop-shaping design, which meets the margin requirements by construction"}.get(
+            p["reference"], f"the `{_t(p['reference'])}` entry") + "). Ranked by the "
         + ("group-weighted IQM of the held-out scores (below the table); " if "mission groups" in board["protocol"]["ranking"] else "IQM of the held-out scores; ")
         + "brackets are 95 % stratified-bootstrap confidence intervals.",
         "",

@@ -88,6 +88,19 @@ def test_a_hand_written_machine_with_requirements_goes_through_stewart_tune_to_p
     kd_m = [float(x) for x in re.search(r"^Kd = \[([^\]]*)\];", m, re.M).group(1).split()]
     assert kp_m == g["kp"] and kd_m == g["kd"]
     assert "force_limit = 900.0;" in m and "time_constant = 0.002;" in m and "control_period = 0.00041;" in m and "platform_mass = " in m
+    # every exported file says the gains FAILED and names the worst requirement
+    assert g["verdict"] == "FAILED" and g["worst_requirement"]["key"] == "phase_margin_min_deg"
+    toml_text = (out / "gains.toml").read_text()
+    assert 'requirements = "FAILED"' in toml_text and 'worst_requirement = "phase_margin_min_deg"' in toml_text
+    for text_of in (toml_text, text, m):
+        assert "Requirements: FAILED over the certificate's workspace grid; worst: phase_margin_min_deg" in text_of
+    assert "requirements_verdict = 'FAILED';" in m
+    assert "**Verdict: FAILED**; worst: phase\\_margin\\_min\\_deg" in report  # markdown-escaped
+    # the worst loop: Ms, the least damped poles and the Nyquist plot
+    ms = float(re.search(r"Ms = ([0-9.]+)", report).group(1))
+    assert ms >= 1.0  # |S| -> 1 at high frequency, so its peak is at least 1
+    assert "| frequency (rad/s) | frequency (Hz) | damping ratio |" in report and "all-legs gain margin (dB)" in report
+    assert (out / "figures" / "nyquist_worst_loop.png").stat().st_size > 5000
 
 
 def test_lenient_requirements_pass_and_exit_0(tmp_path):
@@ -97,6 +110,8 @@ def test_lenient_requirements_pass_and_exit_0(tmp_path):
     g = json.loads((out / "gains.json").read_text())
     assert g["requirements_passed"] is True and {c["key"] for c in g["requirements"] if c["pass"]} == {"overshoot_max", "gain_margin_min_db"}
     assert np.isfinite(g["margins"]["gain_margin_min_db"]) and g["margins"]["stable_everywhere"] is True
+    assert g["verdict"] == "PASSED" and g["worst_requirement"] is None
+    assert 'requirements = "PASSED"' in (out / "gains.toml").read_text() and "Requirements: PASSED" in (out / "gains.yaml").read_text()
 
 
 def test_a_requirements_file_on_the_command_line(tmp_path, capsys):
