@@ -111,7 +111,7 @@ _BUILTIN: list[TunerSpec] = [
               description="CMA-ES fixed gains, then ARS on a linear residual gain schedule around them"),  # fmt: skip
     TunerSpec("sac", "agents.sac:SACScheduleTuner", returns="policy", env_id="StewartGainSchedule-v1", extra="rl", weight=12.0,
               zoo_config=True, description="SAC (stable-baselines3) gain-schedule policy"),  # fmt: skip
-    TunerSpec("model", "agents.fixed:ModelBasedTuner", kind="fixed", description="gains from the model: leg-space mass, damping ratio 0.8"),
+    TunerSpec("model", "agents.fixed:ModelBasedTuner", kind="fixed", description="loop-shaping PD from the model (phase margin against lag and delay), lowered until the margin requirements hold"),
     TunerSpec("paper", "agents.fixed:PaperGains", kind="fixed", description="the seed paper's published GA gains"),
     TunerSpec("midrange", "agents.fixed:MidrangeGains", kind="fixed", description="the centre of the gain box"),
 ]
