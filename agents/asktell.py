@@ -34,6 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .base import RunState, Tuner, TunerError
+from .constraint import ranked
 
 __all__ = ["AskTellTuner", "CallbackAskTell", "check_actions"]
 
@@ -80,6 +81,9 @@ class AskTellTuner(Tuner):
         self.env_id = env_id
         self.factory = factory
         self.dim = int(dim)
+        # every ask/tell search of fixed gains: natively where its object has tell_constrained, else by Deb keys
+        self.takes_constraint = self.dim == 12 and env_id == "StewartPD-v1"
+        constrained = self._constraint_option(options)
         r = options.pop("reevaluations", 1)
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
             raise ValueError(f"{name}: reevaluations must be an integer >= 1 (episodes per candidate), got {r!r}")
@@ -92,7 +96,9 @@ class AskTellTuner(Tuner):
         self._takes_budget = "budget" in params or var_kw
         #: a factory with a ``noisy`` keyword is told whether the training cost is noisy
         self._takes_noisy = "noisy" in params
-        known = {k: p for k, p in params.items() if k not in ("seed", "budget", "noisy") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        #: a factory with a ``constraint`` keyword gets the run's TunerConstraint (or None)
+        self._takes_constraint = "constraint" in params
+        known = {k: p for k, p in params.items() if k not in ("seed", "budget", "noisy", "constraint") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
         unknown = sorted(set(options) - set(known))
         if unknown and not var_kw:
             raise ValueError(f"{name}: unknown options {unknown}; valid: {sorted(known)}")
@@ -100,10 +106,14 @@ class AskTellTuner(Tuner):
         self.config = {**{k: p.default for k, p in known.items() if p.default is not p.empty}, **options}
         if self.reevaluations > 1:  # (absent at 1: the config of every run before the option is unchanged)
             self.config["reevaluations"] = self.reevaluations
+        if constrained:
+            self.config["constraint"] = True
 
     def init_state(self, seed: int, budget: int) -> Any:
-        kw = {k: v for k, v in self.config.items() if k != "reevaluations"}
+        kw = {k: v for k, v in self.config.items() if k not in ("reevaluations", "constraint")}
         kw["seed"] = int(seed)
+        if self._takes_constraint:
+            kw["constraint"] = getattr(self, "_constraint", None)
         if self._takes_budget:
             kw["budget"] = int(budget)
         if self._takes_noisy:
@@ -175,10 +185,19 @@ class AskTellTuner(Tuner):
         else:  # each candidate r times in a row: the mean cost, the first episode's info
             c, inf = self.score(np.repeat(A, r, axis=0), evaluator)
             costs, infos = np.asarray(c, dtype=float).reshape(n, r).mean(axis=1), inf[::r]
-        state.record(costs, A, infos, state.wall_time_s, per=r)
+        con = evaluator.constraint  # the margin requirements: the harness ranks by Deb's rules, the library takes the values its way
+        infos, keys = ranked(evaluator, A, costs, infos)
+        state.record(costs, A, infos, state.wall_time_s, per=r, keys=keys)
         done = done + [float(c) for c in costs]
         if len(done) == len(X):
-            self._call("tell()", obj.tell, raw, np.asarray(done, dtype=float))
+            if con is not None and callable(getattr(obj, "tell_constrained", None)):
+                self._call("tell()", obj.tell_constrained, raw, np.asarray(done, dtype=float), con.values(X))
+            elif con is not None and not getattr(obj, "constrained_by_itself", False):
+                from .constraint import deb_keys
+
+                self._call("tell()", obj.tell, raw, deb_keys(done, con.violations(X)))
+            else:
+                self._call("tell()", obj.tell, raw, np.asarray(done, dtype=float))
             state.pending = None
         else:  # the budget ends inside the batch: its costs are kept, told on a resume
             state.pending = (raw, done)

@@ -101,26 +101,35 @@ class RunState:
     selection_episodes: int = 0
     #: the inference value of the delivered gains under a noisy training task (not charged)
     inference: dict | None = None
+    #: a constrained search's Deb key of the best (None: the best cost ranks)
+    best_key: float | None = None
 
-    def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float, per: int = 1) -> None:
+    def record(self, costs: np.ndarray, actions: np.ndarray, infos: list[dict], wall: float, per: int = 1, keys: np.ndarray | None = None) -> None:
         """A batch evaluated in order: ``costs[j]`` of ``actions[j]``, each the mean of ``per``
-        episodes (re-evaluation; candidate ``j`` is known after ``(j + 1) * per`` of them)."""
+        episodes (re-evaluation; candidate ``j`` is known after ``(j + 1) * per`` of them).
+        ``keys`` (a constrained search: :func:`agents.constraint.deb_keys`) rank the candidates
+        instead of the costs (the best, the anytime bests, the selection's candidates)."""
         costs = np.asarray(costs, dtype=float)
+        rank = costs if keys is None else np.asarray(keys, dtype=float)
+        best_key = getattr(self, "best_key", None)
+        best_key = self.best_cost if best_key is None else best_key
         for mark in ANYTIME_BUDGETS:  # the best so far after exactly `mark` episodes
             k = (mark - self.episodes) // per
             if 0 < k <= len(costs) and mark not in getattr(self, "anytime", {}):
-                j = int(np.argmin(costs[:k]))
-                best, act = (float(costs[j]), actions[j]) if costs[j] < self.best_cost else (self.best_cost, self.best_action)
+                j = int(np.argmin(rank[:k]))
+                best, act = (float(costs[j]), actions[j]) if rank[j] < best_key else (self.best_cost, self.best_action)
                 if act is not None:
-                    seen = _merged_top(getattr(self, "top", None) or [], costs[:k], actions[:k])
+                    seen = _merged_top(getattr(self, "top", None) or [], rank[:k], actions[:k])
                     self.anytime = {**getattr(self, "anytime", {}), mark: {"cost": best, "action": np.asarray(act, float).tolist(), "seen": seen}}
-        i = int(np.argmin(costs))
-        if costs[i] < self.best_cost:
+        i = int(np.argmin(rank))
+        if rank[i] < best_key:
             self.best_cost = float(costs[i])
             self.best_action = np.asarray(actions[i], dtype=float).copy()
             self.best_info = infos[i]
+            if keys is not None:
+                self.best_key = float(rank[i])
         self.episodes += len(costs) * per
-        self._keep_top(costs, actions)
+        self._keep_top(rank, actions)
         self.history.append(
             {"episodes": self.episodes, "best_cost": self.best_cost, "batch_mean_cost": float(np.mean(costs)), "wall_time_s": wall}
         )
@@ -231,10 +240,33 @@ class Tuner:
     noisy_task = False
 
     def __init__(self, **config: Any):
+        constrained = self._constraint_option(config)
         unknown = set(config) - set(self.defaults)
         if unknown:
             raise ValueError(f"{self.name}: unknown options {sorted(unknown)}; valid: {sorted(self.defaults)}")
         self.config = {**self.defaults, **config}
+        if constrained:
+            self.config["constraint"] = True
+
+    #: whether the tuner takes the ``constraint`` option (search subject to the task's margin
+    #: requirements, :mod:`agents.constraint`)
+    takes_constraint = False
+
+    def _constraint_option(self, config: dict) -> bool:
+        """Pops ``constraint`` from ``config``: True searches subject to the task's margin
+        requirements (recorded in the config only then, so runs without it keep their identity)."""
+        if "constraint" not in config:
+            return False
+        from .constraint import check_constraint_option
+
+        on = check_constraint_option(self.name, config.pop("constraint"))
+        if on and not self.takes_constraint:
+            raise ValueError(f"{self.name}: constraint=True is not supported: it is taken by the gain searches (agents.constraint)")
+        return on
+
+    @property
+    def constrained(self) -> bool:
+        return bool(self.config.get("constraint", False))
 
     # --- to implement
     def init_state(self, seed: int, budget: int) -> Any:
@@ -294,6 +326,11 @@ class Tuner:
         if penalty is not None and not self.supports_tasks:
             raise ValueError(f"{self.name} drives its environment itself and cannot tune subject to requirements; use a tuner that scores gain sets (cmaes, ga, ...)")
         evaluator = Evaluator(self.env_id, env_kwargs, seed=seed, backend=backend, address=address, tasks=tasks, penalty=penalty)
+        if self.constrained:  # the task's margin requirements, as this tuner's library takes them (agents.constraint)
+            from .constraint import TunerConstraint
+
+            evaluator.constraint = TunerConstraint(evaluator.env_kwargs, evaluator.gain_box)
+        self._constraint = evaluator.constraint
         state = None
         if resume:
             if not checkpoint or not os.path.exists(checkpoint):
@@ -373,7 +410,12 @@ class Tuner:
         seeds = selection_seeds(seed, m)
         costs, infos = evaluator.evaluate_at(np.repeat(np.stack(cands), m, axis=0), seeds * k)
         C = np.asarray(costs, float).reshape(k, m)
-        i = choose(C)
+        if evaluator.constraint is not None:  # Deb's rules: a feasible candidate first
+            from .constraint import deb_keys
+
+            i = int(np.argmin(deb_keys(C.mean(axis=1), evaluator.constraint.violations(np.stack(cands)))))
+        else:
+            i = choose(C)
         state.selection = {
             "budget": plan.budget, "tuning_episodes": plan.tuning, "draws": m, "first_seed": seeds[0], "chosen": i,
             "candidates": [{"source": src, "action": c.tolist(), "mean": float(C[j].mean()), "sem": float(C[j].std(ddof=1) / np.sqrt(m)),
@@ -407,7 +449,13 @@ class Tuner:
             if plan is not None and len(cands) > 1:
                 seeds = selection_seeds(seed, plan.draws)
                 costs, _ = evaluator.evaluate_at(np.repeat(np.stack(cands), plan.draws, axis=0), seeds * len(cands), simulation_time=False)
-                pick = cands[choose(np.asarray(costs, float).reshape(len(cands), plan.draws))]
+                C = np.asarray(costs, float).reshape(len(cands), plan.draws)
+                if evaluator.constraint is not None:  # Deb's rules, as the selection step
+                    from .constraint import deb_keys
+
+                    pick = cands[int(np.argmin(deb_keys(C.mean(axis=1), evaluator.constraint.violations(np.stack(cands)))))]
+                else:
+                    pick = cands[choose(C)]
             else:
                 pick = cands[0]
             snap["best_seen_action"] = snap["action"]

@@ -53,6 +53,30 @@ class CMAAskTell:
     def tell(self, actions: np.ndarray, costs: np.ndarray) -> None:
         self.es.tell(list(actions), list(costs))
 
+    def tell_constrained(self, actions: np.ndarray, costs: np.ndarray, values: np.ndarray) -> None:
+        """A constrained generation (:mod:`agents.constraint`): pycma's
+        ``cma.ConstrainedFitnessAL`` (its augmented Lagrangian of the cost and the signed
+        constraint values, ``find_feasible_first=True``) ranks the batch, then ``update(es)``."""
+        import warnings
+
+        import cma
+
+        if getattr(self, "al", None) is None:
+            with warnings.catch_warnings():  # pycma's optional convergence tracking (moarchiving) is not used here
+                warnings.filterwarnings("ignore", message=".*moarchiving.*", category=UserWarning)
+                self.al = cma.ConstrainedFitnessAL(self._al_cost, self._al_values, find_feasible_first=True)
+        self._batch = {np.asarray(x, float).tobytes(): (float(c), [float(g) for g in G]) for x, c, G in zip(actions, costs, values)}
+        F = [self.al(np.asarray(x, float)) for x in actions]
+        self.es.tell(list(actions), F)
+        self.al.update(self.es)
+        self._batch = {}
+
+    def _al_cost(self, x) -> float:  # the batch's own numbers: ConstrainedFitnessAL calls these per solution
+        return self._batch[np.asarray(x, float).tobytes()][0]
+
+    def _al_values(self, x) -> list[float]:
+        return self._batch[np.asarray(x, float).tobytes()][1]
+
     def recommend(self) -> np.ndarray:
         """pycma's best estimate under noise: the distribution mean in the box
         (``es.result.xfavorite``, the phenotype of the mean)."""

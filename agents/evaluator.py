@@ -159,6 +159,8 @@ class Evaluator:
         #: to requirements, :class:`agents.certificate.RequirementPenalty`); its ``spec`` is part
         #: of the run's identity
         self.penalty = penalty
+        #: a constrained search's :class:`agents.constraint.TunerConstraint` (set by the tuner loop), or None
+        self.constraint = None
         self.seed = int(seed)
         self.seed_base = episode_seed_base(seed)
         self.backend = backend

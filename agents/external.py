@@ -43,40 +43,61 @@ class ScipyDE(CallbackAskTell):
     """``scipy.optimize.differential_evolution`` as an ask/tell object (the optimiser runs in a
     thread; a checkpoint replays the told generations)."""
 
-    def __init__(self, seed: int, budget: int, **options: Any):
+    def __init__(self, seed: int, budget: int, constraint=None, **options: Any):
         self.seed = int(seed)
         self.options = dict(options)
+        #: the run's TunerConstraint: scipy's own NonlinearConstraint (an infeasible trial is not simulated)
+        self.constraint = constraint
         pop = int(self.options.get("popsize", 15)) * DIM
         # generations that fit the budget: the initial population plus maxiter of them
         self.options.setdefault("maxiter", max(1, math.ceil(int(budget) / pop) - 1))
         super().__init__()
 
-    def run(self, objective):
-        from scipy.optimize import differential_evolution
+    #: the tuner loop tells the plain costs: scipy applies the constraint itself
+    constrained_by_itself = True
 
+    def run(self, objective):
+        from scipy.optimize import NonlinearConstraint, differential_evolution
+
+        def f(x):
+            X = np.atleast_2d(x.T)
+            return np.zeros(0) if X.shape[0] == 0 else objective(X)  # a generation with no feasible trial asks nothing
+
+        kw = {}
+        if self.constraint is not None:
+            con = self.constraint
+
+            def g(x):  # (N,) -> (M,); vectorised (N, S) -> (M, S)
+                x = np.asarray(x, float)
+                return con.values(x[None])[0] if x.ndim == 1 else con.values(x.T).T
+
+            kw["constraints"] = NonlinearConstraint(g, -np.inf, 0.0)
         return differential_evolution(
-            lambda x: objective(np.atleast_2d(x.T)), [(-1.0, 1.0)] * DIM, vectorized=True, updating="deferred", polish=False,
-            rng=np.random.default_rng(self.seed), **self.options,
+            f, [(-1.0, 1.0)] * DIM, vectorized=True, updating="deferred", polish=False, rng=np.random.default_rng(self.seed), **kw, **self.options,
         )  # fmt: skip
 
 
 def scipy_de(seed: int, budget: int, popsize: int = 15, strategy: str = "best1bin", mutation: Any = (0.5, 1.0), recombination: float = 0.7,
-             tol: float = 0.01, init: str = "latinhypercube") -> ScipyDE:  # fmt: skip
-    """The ``scipy-de`` entry (scipy's defaults; ``maxiter`` from the budget, no polish)."""
-    return ScipyDE(seed, budget, popsize=popsize, strategy=strategy, mutation=tuple(mutation) if isinstance(mutation, list) else mutation,
-                   recombination=recombination, tol=tol, init=init)  # fmt: skip
+             tol: float = 0.01, init: str = "latinhypercube", constraint=None) -> ScipyDE:  # fmt: skip
+    """The ``scipy-de`` entry (scipy's defaults; ``maxiter`` from the budget, no polish; with the
+    ``constraint`` option scipy's ``constraints=``)."""
+    return ScipyDE(seed, budget, constraint=constraint, popsize=popsize, strategy=strategy,
+                   mutation=tuple(mutation) if isinstance(mutation, list) else mutation, recombination=recombination, tol=tol, init=init)  # fmt: skip
 
 
 class OptunaAskTell:
     """An Optuna study as an ask/tell object: ``batch`` trials per ask, told together."""
 
-    def __init__(self, sampler, batch: int):
+    def __init__(self, sampler, batch: int, constraint_names: list[str] | None = None):
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch!r}")
         self.batch = int(batch)
+        #: the requirements' names, for a sampler that reads constraints (``Trial.set_constraint``); None:
+        #: a sampler that does not (CmaEsSampler), told the Deb keys under a constraint
+        self.constraint_names = None if constraint_names is None else [str(k) for k in constraint_names]
         self.study = optuna.create_study(direction="minimize", sampler=sampler)
         self._trials: list = []
 
@@ -94,13 +115,29 @@ class OptunaAskTell:
             self.study.tell(t, float(c))
         self._trials = []
 
+    def tell_constrained(self, actions: np.ndarray, costs: np.ndarray, values: np.ndarray) -> None:
+        """A constrained batch: each trial's signed constraint values through
+        ``Trial.set_constraint`` (Optuna 5's interface, which TPESampler and GPSampler read; the
+        trial is feasible when every value is <= 0), or, for a sampler that reads none
+        (CmaEsSampler), the Deb keys as the values."""
+        if self.constraint_names is None:
+            from .constraint import deb_keys
 
-def optuna_tpe(seed: int, batch: int = 10, n_startup_trials: int = 10, multivariate: bool = False, constant_liar: bool = True) -> OptunaAskTell:
-    """The ``optuna-tpe`` entry: ``TPESampler`` (Optuna's defaults; ``constant_liar`` for batches)."""
+            return self.tell(actions, deb_keys(costs, np.maximum(values, 0.0).sum(axis=1)))
+        for t, G in zip(self._trials, values):
+            for k, g in zip(self.constraint_names, G):
+                t.set_constraint(k, float(g))
+        return self.tell(actions, costs)
+
+
+def optuna_tpe(seed: int, batch: int = 10, n_startup_trials: int = 10, multivariate: bool = False, constant_liar: bool = True,
+               constraint=None) -> OptunaAskTell:  # fmt: skip
+    """The ``optuna-tpe`` entry: ``TPESampler`` (Optuna's defaults; ``constant_liar`` for batches;
+    with the ``constraint`` option the trials' ``set_constraint``)."""
     import optuna
 
     s = optuna.samplers.TPESampler(seed=int(seed), n_startup_trials=int(n_startup_trials), multivariate=bool(multivariate), constant_liar=bool(constant_liar))
-    return OptunaAskTell(s, batch)
+    return OptunaAskTell(s, batch, None if constraint is None else constraint.keys)
 
 
 def optuna_cmaes(seed: int, batch: int | None = None, sigma0: float | None = None, restart_strategy: str | None = None) -> OptunaAskTell:
@@ -115,12 +152,13 @@ def optuna_cmaes(seed: int, batch: int | None = None, sigma0: float | None = Non
     return OptunaAskTell(s, 4 + int(3 * math.log(DIM)) if batch is None else batch)
 
 
-def optuna_gp(seed: int, batch: int = 10, n_startup_trials: int = 10) -> OptunaAskTell:
-    """The ``optuna-gp`` entry: ``GPSampler`` (Gaussian-process Bayesian optimisation; needs torch)."""
+def optuna_gp(seed: int, batch: int = 10, n_startup_trials: int = 10, constraint=None) -> OptunaAskTell:
+    """The ``optuna-gp`` entry: ``GPSampler`` (Gaussian-process Bayesian optimisation; needs torch;
+    with the ``constraint`` option the trials' ``set_constraint``)."""
     import optuna
 
     s = optuna.samplers.GPSampler(seed=int(seed), n_startup_trials=int(n_startup_trials))
-    return OptunaAskTell(s, batch)
+    return OptunaAskTell(s, batch, None if constraint is None else constraint.keys)
 
 
 class NevergradAskTell:
@@ -151,19 +189,22 @@ class NevergradAskTell:
         param.function.deterministic = not self.noisy
         self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget, num_workers=batch)
         self._cands: list = []
-        for X, c in self._log:
+        for X, c, *G in self._log:
             got = self._ask()
             if not np.array_equal(got, X):
                 raise RuntimeError("nevergrad: replaying the checkpoint gave other candidates (the optimiser is not deterministic)")
-            self._tell(c)
+            self._tell(c, *G)
 
     def _ask(self) -> np.ndarray:
         self._cands = [self.opt.ask() for _ in range(self.args[3])]
         return np.array([c.value for c in self._cands], dtype=float)
 
-    def _tell(self, costs: np.ndarray) -> None:
-        for c, v in zip(self._cands, costs):
-            self.opt.tell(c, float(v))
+    def _tell(self, costs: np.ndarray, values: np.ndarray | None = None) -> None:
+        for j, (c, v) in enumerate(zip(self._cands, costs)):
+            if values is None:
+                self.opt.tell(c, float(v))
+            else:  # nevergrad's own constraint handling: the violations told with the loss (> 0 violated)
+                self.opt.tell(c, float(v), constraint_violation=[float(g) for g in values[j]])
         self._cands = []
 
     def ask(self) -> np.ndarray:
@@ -177,6 +218,15 @@ class NevergradAskTell:
         c = np.asarray(costs, float).copy()
         self._log.append((self._asked, c))
         self._tell(c)
+
+    def tell_constrained(self, actions: np.ndarray, costs: np.ndarray, values: np.ndarray) -> None:
+        """A constrained batch: ``tell(candidate, loss, constraint_violation=...)``, the signed
+        values (nevergrad counts the positive ones as violated)."""
+        if len(costs) != len(self._cands):
+            raise ValueError(f"tell() got {len(costs)} costs for {len(self._cands)} asked candidates")
+        c, G = np.asarray(costs, float).copy(), np.asarray(values, float).copy()
+        self._log.append((self._asked, c, G))
+        self._tell(c, G)
 
     def recommend(self) -> np.ndarray:
         """Nevergrad's ``recommend()``: under a noisy cost (non-deterministic parametrization) a

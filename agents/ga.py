@@ -31,6 +31,7 @@ import numpy as np
 from stewart_env.gains import TABLE1_BOX, GainBox, gains_to_action
 
 from .base import RunState, Tuner
+from .constraint import ranked
 
 __all__ = ["GeneticAlgorithm", "encode", "decode", "mutate", "crossover", "select"]
 
@@ -138,13 +139,19 @@ class GeneticAlgorithm(Tuner):
             raise ValueError(f"population must be an even number >= 2, got {self.config['population']}")
         return _GAState(rng=np.random.default_rng(np.random.SeedSequence([seed, 1])))
 
+    takes_constraint = True
+
     def _evaluate(self, chromosomes: np.ndarray, state: RunState, evaluator) -> np.ndarray:
+        """The chromosomes' costs, or with the ``constraint`` option their Deb keys (Deb 2000:
+        feasible by cost, before infeasible by violation), which the selection and the survivors
+        then rank."""
         c = self.config
         gains = decode(chromosomes, c["bits"], c["decoding"], evaluator.gain_box)
         actions = gains_to_action(gains[:, :6], gains[:, 6:], evaluator.gain_box).astype(float)
         costs, infos = evaluator.evaluate(actions)
-        state.record(costs, actions, infos, state.wall_time_s)
-        return costs
+        infos, keys = ranked(evaluator, actions, costs, infos)
+        state.record(costs, actions, infos, state.wall_time_s, keys=keys)
+        return costs if keys is None else keys
 
     def iterate(self, state: RunState, evaluator, budget: int) -> None:
         c, g = self.config, state.algo
@@ -158,7 +165,9 @@ class GeneticAlgorithm(Tuner):
         if n < 2:
             state.done = True
             return
-        parents = g.population[select(g.costs, n, g.rng, c["selection"])]
+        # constrained: Deb's rules need a comparison, so a binary tournament on the Deb keys
+        method = "tournament" if self.constrained else c["selection"]
+        parents = g.population[select(g.costs, n, g.rng, method)]
         kids = mutate(crossover(parents, g.rng, c["crossover_rate"], c["crossover"]), g.rng, c["mutation_rate"], c["mutation"])
         kid_costs = self._evaluate(kids, state, evaluator)
         # survivors: the fittest of parents and offspring, population size constant

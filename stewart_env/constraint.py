@@ -26,7 +26,7 @@ import numpy as np
 
 from .margins import DEFAULT_POINTS, margins, plant_response
 
-__all__ = ["MarginConstraint", "MARGIN_REQUIREMENTS", "INFO_KEYS", "INFO_CAPS", "violation"]
+__all__ = ["MarginConstraint", "MARGIN_REQUIREMENTS", "INFO_KEYS", "INFO_CAPS", "violation", "signed_values"]
 
 #: requirement key -> the key of :func:`stewart_env.margins.margins` it bounds from below
 MARGIN_REQUIREMENTS = {
@@ -47,22 +47,32 @@ INFO_KEYS = ("constraint_violation", "feasible", "closed_loop_stable", *INFO_CAP
 def violation(limits: dict[str, float], measured: list[dict]) -> tuple[float, dict[str, float]]:
     """``(total, per requirement)``: each requirement's largest relative shortfall over the
     ``measured`` margins (dicts of :func:`stewart_env.margins.margins`), and their sum."""
-    per = {}
+    per = {k: max(0.0, g) for k, g in signed_values(limits, measured).items()}
+    return float(sum(per.values())), per
+
+
+def signed_values(limits: dict[str, float], measured: list[dict]) -> dict[str, float]:
+    """Each requirement's signed value, ``(limit - value) / limit`` at its worst point, clipped to
+    [-1, 1]: <= 0 where it holds (a constraint ``g <= 0``, as pycma, Optuna, Nevergrad and scipy
+    take one), its positive part the relative shortfall."""
+    out = {}
     for key, lim in limits.items():
-        worst = 0.0
+        worst = -1.0
         for m in measured:
             v = m[MARGIN_REQUIREMENTS[key]]
-            worst = max(worst, (lim - v) / lim if v < lim else 0.0)
-        per[key] = float(min(worst, 1.0))
-    return float(sum(per.values())), per
+            worst = max(worst, (lim - v) / lim if np.isfinite(v) else -1.0)
+        out[key] = float(min(max(worst, -1.0), 1.0))
+    return out
 
 
 class MarginConstraint:
     """The margin requirements of ``requirements`` on ``machine`` (see the module docstring).
 
     ``actuator``, ``sensor``, ``control_period``: the task's loop. ``evaluate(kp, kd)`` returns
-    ``{"constraint_violation", "feasible", "margins"}``, ``margins`` holding the worst value of
-    each margin over the payloads, the payload where each is worst, and ``stable``. ``poses``
+    ``{"constraint_violation", "feasible", "margins", "constraint_shortfall", "constraint_values"}``,
+    ``margins`` holding the worst value of each margin over the payloads, the payload where each is
+    worst, and ``stable``; ``constraint_shortfall`` each requirement's share of the violation and
+    ``constraint_values`` its signed value (:func:`signed_values`, <= 0 where it holds). ``poses``
     (6-vectors; default home only) checks every pose x payload (the certificate's grid), each
     plant linearised at its commanded pose; then ``margins`` also names the worst pose's index.
     Results are cached per gain set."""
@@ -89,6 +99,7 @@ class MarginConstraint:
     def evaluate(self, kp: Any, kd: Any) -> dict[str, Any]:
         measured = [margins(pr, kp, kd, uniform=self._uniform, disk=self._disk) for pr in self._plants]
         total, per = violation(self.limits, measured)
+        signed = signed_values(self.limits, measured)
         worst: dict[str, Any] = {"stable": all(m["stable"] for m in measured)}
         for key in MARGIN_REQUIREMENTS.values():
             vals = [m[key] for m in measured]
@@ -98,7 +109,7 @@ class MarginConstraint:
             worst[key], worst[f"{key}_payload"] = float(vals[i]), self._points[i][1]
             if len(self.poses) > 1:
                 worst[f"{key}_pose"] = self._points[i][0]
-        return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per}
+        return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per, "constraint_values": signed}
 
     def info(self, kp: Any, kd: Any) -> dict[str, Any]:
         """The environments' ``info`` entries (flat, every number finite; see :data:`INFO_KEYS`)."""
