@@ -5,9 +5,10 @@ or by default the workspace grid of :func:`default_poses` and 0, half and all of
 ``max_payload``) the gains are checked on the machine's own task (its actuator, sensor and
 controller, as the environment runs them):
 
-* the linear loop (``stewart_env.linear``) at the rest pose the PD holds there: each leg's gain
-  and phase margin (broken at its actuator, the others closed), the multi-loop disk margin, the
-  closed-loop poles' stability;
+* the linear loop (``stewart_env.linear``'s plant, its margins by :mod:`stewart_env.margins`) at
+  the rest pose the PD holds there: each leg's gain and phase margin (broken at its actuator, the
+  others closed), the gain margin of all six legs scaled together, the multi-loop disk margin,
+  the closed-loop poles' stability;
 * the nonlinear simulator: every leg stepped by the machine's nominal step from that pose
   (overshoot, the 2 % settling time, steady-state error, peak force against the limit), and
   the circle of eq. 17 around that pose (the platform centre's largest tracking error).
@@ -19,7 +20,6 @@ occurs (pose, payload, leg) and PASS or FAIL; where a requirement fails it says 
 from __future__ import annotations
 
 import math
-import warnings
 from typing import Any
 
 import numpy as np
@@ -113,7 +113,6 @@ def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | 
     ``env_kwargs`` (the environment's arguments: ``preset``, ``control_period``, ...)."""
     from stewart_env import missions, simulate
     from stewart_env.envs.task import TaskConfig
-    from stewart_env.linear import closed_loop, loop_margins, uniform_gain_margin
     from stewart_env.margins import margins as fast_margins
     from stewart_env.margins import plant_response
     from stewart_env.requirements import REQUIREMENT_LIMITS, Requirements
@@ -135,28 +134,30 @@ def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | 
             pt: dict[str, Any] = {"pose": q, "pose_index": ip, "payload": float(p)}
             try:
                 q_eq = hold_equilibrium(model, kp, q, gravity_compensation=task.gravity_compensation)
-                cl = closed_loop(model, kp, kd, q_eq, actuator=act, sensor=sen, control_period=T)
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    mg = loop_margins(cl)
-                pt["stable"] = cl.stable()
-                pt["legs"] = mg
-                pt["gain_margin_min_db"] = min(m["gain_margin_db"] for m in mg)
-                pt["phase_margin_min_deg"] = min(m["phase_margin_deg"] for m in mg)
-                pt["worst_leg"] = int(np.argmin([m["gain_margin"] for m in mg])) + 1
-                u = uniform_gain_margin(cl)  # all six legs' gains scaled together: bisection on the poles
-                pt["uniform_gain_margin_db"] = float(20 * np.log10(u)) if u > 0 else 0.0
+                pt["stable"] = False  # until the margins say otherwise
+                # stewart_env.margins on the plant's cached response: every crossing refined on the exact
+                # loop (python-control's stability_margins on a fixed grid agree to 1e-3 at 10x the time,
+                # tests/test_margins.py), the disk margin at the loop's peaks with the best scaling there
+                pr = plant_response(model, q_eq, actuator=act, sensor=sen, control_period=T)
+                fm = fast_margins(pr, kp, kd, uniform=True, disk=False)
+                pt["stable"] = bool(fm["stable"])
+                pt["legs"] = [{"leg": i + 1, "gain_margin": float(10 ** (g / 20)), "gain_margin_db": float(g), "gain_reduction_margin": float(r),
+                               "phase_margin_deg": float(p_)}
+                              for i, (g, r, p_) in enumerate(zip(fm["gain_margin_db"], fm["gain_reduction_margin"], fm["phase_margin_deg"]))]  # fmt: skip
+                pt["gain_margin_min_db"] = float(fm["gain_margin_min_db"])
+                pt["phase_margin_min_deg"] = float(fm["phase_margin_min_deg"])
+                pt["worst_leg"] = int(np.argmin(fm["gain_margin_db"])) + 1
+                pt["uniform_gain_margin_db"] = float(fm["uniform_gain_margin_db"])  # all six legs' gains scaled together (inf above 40 dB)
                 if disk:
                     try:
-                        # stewart_env.margins: refined at the loop's peaks with the best scaling there (the
-                        # bound slycot's ab13md gives), no slycot needed; python-control's on a fixed grid missed peaks
-                        pr = plant_response(model, q_eq, actuator=act, sensor=sen, control_period=T)
                         pt["disk_margin"] = fast_margins(pr, kp, kd, uniform=False, accurate=True)["disk_margin"]
                     except Exception as e:  # noqa: BLE001 - a failed solve: said in the report
                         pt["disk_margin"] = None
                         pt["disk_margin_error"] = f"{type(e).__name__}: {e}"
             except ValueError as e:
                 pt["stable"], pt["linear_error"] = False, str(e)
+            except Exception as e:  # noqa: BLE001 - a failed solve of the linear loop: said in the report, its margins not measured
+                pt["linear_error"] = f"{type(e).__name__}: {e}"
             kw = dict(t_end=task.t_end if task.is_step else 1.0 * task.time_scale, dt=dt, control_period=T, actuator=act, sensor=sen,
                       gravity_compensation=task.gravity_compensation)  # fmt: skip
             try:

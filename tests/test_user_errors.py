@@ -196,10 +196,14 @@ def test_stewart_tune_names_its_machines_every_file_it_wrote_and_why_a_margin_is
     helptext = capsys.readouterr().out
     assert all(n in helptext for n in machine_names())
 
-    def no_plant(*a, **k):
-        raise RuntimeError("the plant's frequency response could not be built")
+    real = margins_module.margins
 
-    monkeypatch.setattr(margins_module, "plant_response", no_plant)
+    def no_disk(pr, kp, kd, **k):  # the certificate's refined disk margin fails; the other margins are measured
+        if k.get("accurate"):
+            raise RuntimeError("the disk margin's solve did not converge")
+        return real(pr, kp, kd, **k)
+
+    monkeypatch.setattr(margins_module, "margins", no_disk)
     out = tmp_path / "t"
     # the machine's default requirements include a disk margin that cannot be measured: not met (6)
     assert tune_main(["table1", "--budget", "11", "--out", str(out), "--no-progress"]) == 6
@@ -211,7 +215,7 @@ def test_stewart_tune_names_its_machines_every_file_it_wrote_and_why_a_margin_is
     n_files = sum(1 for p in out.rglob("*") if p.is_file() and "run" not in p.relative_to(out).parts)
     assert said.count(", ") + 1 >= n_files  # every file named
     rep = (out / "report.md").read_text()
-    assert 'Disk margin "-": it could not be computed (RuntimeError: the plant\'s frequency response could not be built)' in rep
+    assert 'Disk margin "-": it could not be computed (RuntimeError: the disk margin\'s solve did not converge)' in rep
 
 
 def test_requirements_inside_their_ranges_are_accepted():
