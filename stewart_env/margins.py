@@ -182,6 +182,27 @@ def _mu_perron(M: np.ndarray) -> float:
     return float(np.linalg.svd(d[:, None] * M / d[None, :], compute_uv=False)[0])
 
 
+#: the certificate's dense window around each refined peak of the disk margin's bound: +-DENSE_SPAN
+#: in log-frequency (+-22 %, about three steps of the default grid), DENSE_POINTS points
+DENSE_SPAN, DENSE_POINTS = 0.2, 41
+
+
+def _dense_peaks(pr: PlantResponse, kp: np.ndarray, kd: np.ndarray, x: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The refined peaks ``x`` (log-frequencies) with their bounds, and every local maximum of the
+    Perron-scaled bound on a dense window around each (two peaks less than a grid step apart,
+    which the sweep reads as one, are told apart: a lightly damped pair measured 3 % apart in the
+    disk margin on Table I's mid-range gains)."""
+    if x.size == 0:
+        return x, bound
+    top = np.log(0.9999 * np.pi / pr.plant.period) if pr.plant.period else np.log(pr.omega[-1])
+    xs = np.unique(np.clip((x[:, None] + np.linspace(-DENSE_SPAN, DENSE_SPAN, DENSE_POINTS)[None, :]).ravel(), np.log(pr.omega[0]), top))
+    L = _loop(pr.at(np.exp(xs)), kp, kd)
+    I6 = np.eye(6)
+    mu = np.array([_mu_perron(np.linalg.inv(I6 + Lk) - 0.5 * I6) for Lk in L])
+    peak = np.r_[mu[0] >= mu[1], (mu[1:-1] >= mu[:-2]) & (mu[1:-1] >= mu[2:]), mu[-1] >= mu[-2]] if mu.size > 2 else np.ones(mu.size, bool)
+    return np.r_[x, xs[peak]], np.r_[bound, mu[peak]]
+
+
 def margins(pr: PlantResponse, kp: Any, kd: Any, *, disk: bool = True, uniform: bool = True, accurate: bool = False) -> dict[str, Any]:
     """The stability margins of gains ``kp``, ``kd`` (6 each, or scalars; N/m, N s/m) on ``pr``:
 
@@ -219,6 +240,8 @@ def margins(pr: PlantResponse, kp: Any, kd: Any, *, disk: bool = True, uniform: 
             # the best-D one at every frequency) falls below the worst found
             ok = np.isfinite(peaks[0])
             x, bound = peaks[0][ok], peaks[1][ok]
+            if accurate:  # two peaks closer than the grid's spacing read as one there: a dense window around each
+                x, bound = _dense_peaks(pr, kp, kd, x, bound)
             x = x[np.argsort(-bound)]
             bound = np.sort(bound)[::-1]
             I6 = np.eye(6)

@@ -132,3 +132,26 @@ def test_results_are_cached_per_gain_set_and_bad_input_is_refused(table1):
     with pytest.raises(ValueError, match="points must be an integer >= 16"):
         plant_response(load_machine("table1").model, points=8)
     assert DEFAULT_POINTS >= 16
+
+
+def test_two_disk_peaks_closer_than_the_grid_are_told_apart():
+    """Table I's mid-range gains at 0 kg: the disk margin's bound has two peaks (133.7 and
+    149.4 rad/s) less than one step of the default grid apart; the sweep reads them as one and
+    refines to the lower (alpha 3 % too high). The certificate's dense window finds the other:
+    within 0.5 % of python-control's balanced disk margin on 5000 frequencies."""
+    control = pytest.importorskip("control")
+    pytest.importorskip("slycot")
+    from stewart_env.envs.task import TaskConfig
+    from stewart_env.linear import closed_loop
+    from stewart_env.simulator import hold_equilibrium
+
+    t = TaskConfig.build(preset="realistic")
+    model = t.machine_spec.model.replace(payload=0.0)
+    kp, kd = np.full(6, 1e5), np.full(6, 1e4)
+    q = hold_equilibrium(model, kp, model.home)
+    cl = closed_loop(model, kp, kd, q, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
+    dm, _, _ = control.disk_margins(cl.loop(), np.logspace(-1, np.log10(0.9999 * np.pi / t.control_period), 5000), skew=0.0)
+    pr = plant_response(model, q, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
+    got = margins(pr, kp, kd, accurate=True)
+    assert got["disk_margin"] == pytest.approx(float(dm), rel=5e-3)
+    assert got["disk_frequency"] == pytest.approx(133.7, rel=0.02)
