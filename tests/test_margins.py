@@ -138,7 +138,7 @@ def test_two_disk_peaks_closer_than_the_grid_are_told_apart():
     """Table I's mid-range gains at 0 kg: the disk margin's bound has two peaks (133.7 and
     149.4 rad/s) less than one step of the default grid apart; the sweep reads them as one and
     refines to the lower (alpha 3 % too high). The certificate's dense window finds the other:
-    within 0.5 % of python-control's balanced disk margin on 5000 frequencies."""
+    within 0.5 % of python-control's balanced disk margin on a fine grid there."""
     control = pytest.importorskip("control")
     pytest.importorskip("slycot")
     from stewart_env.envs.task import TaskConfig
@@ -150,7 +150,9 @@ def test_two_disk_peaks_closer_than_the_grid_are_told_apart():
     kp, kd = np.full(6, 1e5), np.full(6, 1e4)
     q = hold_equilibrium(model, kp, model.home)
     cl = closed_loop(model, kp, kd, q, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
-    dm, _, _ = control.disk_margins(cl.loop(), np.logspace(-1, np.log10(0.9999 * np.pi / t.control_period), 5000), skew=0.0)
+    # python-control's on 1000 frequencies over 100-200 rad/s (both peaks; 5000 over the whole band
+    # gives the same 0.6726 at 18x the time)
+    dm, _, _ = control.disk_margins(cl.loop(), np.logspace(2.0, np.log10(200.0), 1000), skew=0.0)
     pr = plant_response(model, q, actuator=t.actuator, sensor=t.sensor, control_period=t.control_period)
     got = margins(pr, kp, kd, accurate=True)
     assert got["disk_margin"] == pytest.approx(float(dm), rel=5e-3)
