@@ -49,8 +49,10 @@ class ScipyDE(CallbackAskTell):
         #: the run's TunerConstraint: scipy's own NonlinearConstraint (an infeasible trial is not simulated)
         self.constraint = constraint
         pop = int(self.options.get("popsize", 15)) * DIM
-        # generations that fit the budget: the initial population plus maxiter of them
-        self.options.setdefault("maxiter", max(1, math.ceil(int(budget) / pop) - 1))
+        # generations that fit the budget: the initial population plus maxiter of them; under the
+        # constraint an infeasible trial costs no episode, so 4x as many (the budget still stops the run)
+        gens = max(1, math.ceil(int(budget) / pop) - 1)
+        self.options.setdefault("maxiter", gens if constraint is None else 4 * gens)
         super().__init__()
 
     #: the tuner loop tells the plain costs: scipy applies the constraint itself
