@@ -75,7 +75,7 @@ def certify_margins(task, kp: Any, kd: Any, *, poses=None, payloads=None) -> dic
     :meth:`stewart_env.constraint.MarginConstraint.evaluate` (``feasible``,
     ``constraint_violation``, ``constraint_shortfall``, ``margins``: the worst of each with its
     pose index and payload). An equilibrium that cannot be held counts as an unstable loop."""
-    from stewart_env.constraint import MARGIN_REQUIREMENTS, violation
+    from stewart_env.constraint import MARGIN_REQUIREMENTS, constraint_result
     from stewart_env.margins import margins, plant_response
     from stewart_env.simulator import hold_equilibrium
 
@@ -97,15 +97,7 @@ def certify_margins(task, kp: Any, kd: Any, *, poses=None, payloads=None) -> dic
                 m = unstable
             measured.append(m)
             where.append((ip, p))
-    total, per = violation(limits, measured)
-    worst: dict[str, Any] = {"stable": all(m["stable"] for m in measured)}
-    for key in MARGIN_REQUIREMENTS.values():
-        vals = [m.get(key) for m in measured]
-        if any(v is None for v in vals):
-            continue
-        i = int(np.argmin(vals))
-        worst[key], worst[f"{key}_pose"], worst[f"{key}_payload"] = float(vals[i]), where[i][0], where[i][1]
-    return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per}
+    return constraint_result(limits, measured, where)
 
 
 def certify(machine, kp: Any, kd: Any, requirements=None, *, env_kwargs: dict | None = None, poses=None, payloads=None, disk: bool = True) -> dict:

@@ -26,7 +26,7 @@ import numpy as np
 
 from .margins import DEFAULT_POINTS, margins, plant_response
 
-__all__ = ["MarginConstraint", "MARGIN_REQUIREMENTS", "INFO_KEYS", "INFO_CAPS", "violation", "signed_values"]
+__all__ = ["MarginConstraint", "MARGIN_REQUIREMENTS", "INFO_KEYS", "INFO_CAPS", "violation", "signed_values", "constraint_result"]
 
 #: requirement key -> the key of :func:`stewart_env.margins.margins` it bounds from below
 MARGIN_REQUIREMENTS = {
@@ -65,6 +65,24 @@ def signed_values(limits: dict[str, float], measured: list[dict]) -> dict[str, f
     return out
 
 
+def constraint_result(limits: dict[str, float], measured: list[dict], where: list[tuple[int, float]], *, with_pose: bool = True) -> dict[str, Any]:
+    """What :meth:`MarginConstraint.evaluate` returns, from the margins ``measured`` at the points
+    ``where`` (``(pose index, payload)`` each): the violation, feasibility, each requirement's
+    shortfall and signed value, and the worst of each margin with its payload (and pose index)."""
+    total, per = violation(limits, measured)
+    worst: dict[str, Any] = {"stable": all(m["stable"] for m in measured)}
+    for key in MARGIN_REQUIREMENTS.values():
+        vals = [m.get(key) for m in measured]
+        if any(v is None for v in vals):
+            continue
+        i = int(np.argmin(vals))
+        worst[key], worst[f"{key}_payload"] = float(vals[i]), where[i][1]
+        if with_pose:
+            worst[f"{key}_pose"] = where[i][0]
+    return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per,
+            "constraint_values": signed_values(limits, measured)}  # fmt: skip
+
+
 class MarginConstraint:
     """The margin requirements of ``requirements`` on ``machine`` (see the module docstring).
 
@@ -98,18 +116,7 @@ class MarginConstraint:
 
     def evaluate(self, kp: Any, kd: Any) -> dict[str, Any]:
         measured = [margins(pr, kp, kd, uniform=self._uniform, disk=self._disk) for pr in self._plants]
-        total, per = violation(self.limits, measured)
-        signed = signed_values(self.limits, measured)
-        worst: dict[str, Any] = {"stable": all(m["stable"] for m in measured)}
-        for key in MARGIN_REQUIREMENTS.values():
-            vals = [m[key] for m in measured]
-            if vals[0] is None:
-                continue
-            i = int(np.argmin(vals))
-            worst[key], worst[f"{key}_payload"] = float(vals[i]), self._points[i][1]
-            if len(self.poses) > 1:
-                worst[f"{key}_pose"] = self._points[i][0]
-        return {"constraint_violation": total, "feasible": total == 0.0, "margins": worst, "constraint_shortfall": per, "constraint_values": signed}
+        return constraint_result(self.limits, measured, self._points, with_pose=len(self.poses) > 1)
 
     def info(self, kp: Any, kd: Any) -> dict[str, Any]:
         """The environments' ``info`` entries (flat, every number finite; see :data:`INFO_KEYS`)."""
