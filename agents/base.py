@@ -251,6 +251,10 @@ class Tuner:
     #: whether the tuner takes the ``constraint`` option (search subject to the task's margin
     #: requirements, :mod:`agents.constraint`)
     takes_constraint = False
+    #: whether it takes the requirements as a reward penalty in its own environments
+    #: (:class:`stewart_env.wrappers.ConstraintPenalty`: the SB3 learners) rather than as
+    #: constraint values on each candidate (the gain searches)
+    constraint_by_penalty = False
 
     def _constraint_option(self, config: dict) -> bool:
         """Pops ``constraint`` from ``config``: True searches subject to the task's margin
@@ -261,7 +265,7 @@ class Tuner:
 
         on = check_constraint_option(self.name, config.pop("constraint"))
         if on and not self.takes_constraint:
-            raise ValueError(f"{self.name}: constraint=True is not supported: it is taken by the gain searches (agents.constraint)")
+            raise ValueError(f"{self.name}: constraint=True is not supported: it is taken by the gain searches (agents.constraint) and the SB3 learners (a reward penalty)")
         return on
 
     @property
@@ -326,7 +330,7 @@ class Tuner:
         if penalty is not None and not self.supports_tasks:
             raise ValueError(f"{self.name} drives its environment itself and cannot tune subject to requirements; use a tuner that scores gain sets (cmaes, ga, ...)")
         evaluator = Evaluator(self.env_id, env_kwargs, seed=seed, backend=backend, address=address, tasks=tasks, penalty=penalty)
-        if self.constrained:  # the task's margin requirements, as this tuner's library takes them (agents.constraint)
+        if self.constrained and not self.constraint_by_penalty:  # the task's margin requirements, as this tuner's library takes them (agents.constraint)
             from .constraint import TunerConstraint
 
             evaluator.constraint = TunerConstraint(evaluator.env_kwargs, evaluator.gain_box)

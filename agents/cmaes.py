@@ -9,6 +9,8 @@ Each generation's ``popsize`` candidates are evaluated as one batch.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from .asktell import AskTellTuner
@@ -64,11 +66,12 @@ class CMAAskTell:
         if getattr(self, "al", None) is None:
             with warnings.catch_warnings():  # pycma's optional convergence tracking (moarchiving) is not used here
                 warnings.filterwarnings("ignore", message=".*moarchiving.*", category=UserWarning)
-                self.al = cma.ConstrainedFitnessAL(self._al_cost, self._al_values, find_feasible_first=True)
+                self.al = cma.ConstrainedFitnessAL(self._al_cost, self._al_values, find_feasible_first=True, logging=0)
         self._batch = {np.asarray(x, float).tobytes(): (float(c), [float(g) for g in G]) for x, c, G in zip(actions, costs, values)}
-        F = [self.al(np.asarray(x, float)) for x in actions]
-        self.es.tell(list(actions), F)
-        self.al.update(self.es)
+        with _no_pycma_logs():
+            F = [self.al(np.asarray(x, float)) for x in actions]
+            self.es.tell(list(actions), F)
+            self.al.update(self.es)
         self._batch = {}
 
     def _al_cost(self, x) -> float:  # the batch's own numbers: ConstrainedFitnessAL calls these per solution
@@ -81,6 +84,22 @@ class CMAAskTell:
         """pycma's best estimate under noise: the distribution mean in the box
         (``es.result.xfavorite``, the phenotype of the mean)."""
         return np.clip(np.asarray(self.es.result.xfavorite, float), -1.0, 1.0)
+
+
+@contextlib.contextmanager
+def _no_pycma_logs():
+    """pycma's augmented Lagrangian builds its loggers, which make ``outcmaes/`` in the working
+    directory, before it reads ``logging=0``: its logger class is swapped for pycma's
+    ``LoggerDummy`` meanwhile (the switch its source names for turning the logging off)."""
+    import cma.constraints_handler as ch
+    from cma.logger import LoggerDummy
+
+    old = ch._Logger
+    ch._Logger = LoggerDummy
+    try:
+        yield
+    finally:
+        ch._Logger = old
 
 
 def cma_ask_tell(seed: int, sigma0: float = 0.5, x0=None, popsize: int | None = None, tolfun: float = 1e-11) -> CMAAskTell:

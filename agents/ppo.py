@@ -98,8 +98,9 @@ class SB3Run:
     or writing any of SB3's private attributes. A resume costs the training time up to the
     checkpoint again."""
 
-    def __init__(self, algo: str, env_id: str, env_kwargs: dict, seed: int, hp: dict, n_envs: int):
-        self.spec = (algo, env_id, dict(env_kwargs), int(seed), dict(hp), int(n_envs))
+    def __init__(self, algo: str, env_id: str, env_kwargs: dict, seed: int, hp: dict, n_envs: int, penalty: float | None = None):
+        # penalty: the weight of the margin requirements' reward penalty (stewart_env.wrappers.ConstraintPenalty), or None
+        self.spec = (algo, env_id, dict(env_kwargs), int(seed), dict(hp), int(n_envs), None if penalty is None else float(penalty))
         self.chunks: list[int] = []
         self.best_sampled: tuple[float, Any] = (float("inf"), None)
         self.model = self._build()
@@ -111,13 +112,18 @@ class SB3Run:
         import stewart_env  # noqa: F401
         import stable_baselines3
 
-        algo, env_id, env_kwargs, seed, hp, n_envs = self.spec
+        algo, env_id, env_kwargs, seed, hp, n_envs, penalty = self.spec
         torch.set_num_threads(1)
         hp = dict(hp)
         from .evaluator import episode_seed_base
 
         env_seed = episode_seed_base(seed)  # env i's first reset: + i, far from the held-out seeds 0 to 19
-        venv = _TimedVecEnv(make_vec_env(env_id, n_envs=n_envs, seed=env_seed, env_kwargs=env_kwargs))
+        wrap = {}
+        if penalty is not None:
+            from stewart_env.wrappers import ConstraintPenalty
+
+            wrap = {"wrapper_class": ConstraintPenalty, "wrapper_kwargs": {"weight": penalty}}
+        venv = _TimedVecEnv(make_vec_env(env_id, n_envs=n_envs, seed=env_seed, env_kwargs=env_kwargs, **wrap))
         policy = hp.pop("policy", "MlpPolicy")
         model = getattr(stable_baselines3, algo)(policy, venv, seed=seed, device="cpu", verbose=0, **hp)
         # SB3 seeds its environments with the model's seed (env i: seed + i, the held-out suite's
@@ -150,7 +156,7 @@ class SB3Run:
         return {"spec": self.spec, "chunks": list(self.chunks), "best_sampled": self.best_sampled}
 
     def __setstate__(self, d):
-        self.spec, self.best_sampled = d["spec"], d["best_sampled"]
+        self.spec, self.best_sampled = tuple(d["spec"]) + (None,) * (7 - len(d["spec"])), d["best_sampled"]  # a checkpoint from before the penalty
         self.chunks = []
         self.model = self._build()
         for chunk in d["chunks"]:  # the same calls again: the same model
@@ -187,6 +193,26 @@ class PPOTuner(Tuner):
     env_id = "StewartPD-v1"
     supports_tasks = False
     defaults = dict(config_file=DEFAULT_CONFIG, overrides=None)
+    #: constraint=True: the task's margin requirements as a fixed-weight reward penalty in the
+    #: training environments (stewart_env.wrappers.ConstraintPenalty; ``constraint_weight``,
+    #: default DEFAULT_CONSTRAINT_WEIGHT, cost per unit of violation)
+    takes_constraint = True
+    constraint_by_penalty = True
+
+    def __init__(self, **config: Any):
+        from stewart_env.wrappers import check_constraint_weight
+
+        w = config.pop("constraint_weight", None)
+        super().__init__(**config)
+        if w is not None:
+            if not self.constrained:
+                raise ValueError(f"{self.name}: constraint_weight is the weight of the penalty of constraint=True; set constraint=True too")
+            self.config["constraint_weight"] = check_constraint_weight(self.name, w)  # recorded only when given: runs without it keep their identity
+
+    def _penalty_weight(self) -> float | None:
+        from stewart_env.wrappers import DEFAULT_CONSTRAINT_WEIGHT
+
+        return float(self.config.get("constraint_weight", DEFAULT_CONSTRAINT_WEIGHT)) if self.constrained else None
 
     def _hyper(self) -> tuple[dict, int]:
         hp = load_zoo_config(self.config["config_file"], self.env_id)
@@ -204,7 +230,7 @@ class PPOTuner(Tuner):
 
     def _build(self, seed: int, env_kwargs: dict) -> SB3Run:
         hp, n_envs = self._hyper()
-        return SB3Run(self.algo, self.env_id, env_kwargs, seed, hp, n_envs)
+        return SB3Run(self.algo, self.env_id, env_kwargs, seed, hp, n_envs, self._penalty_weight())
 
     def _reserve(self) -> int:
         return 1  # episodes kept for the final score

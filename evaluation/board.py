@@ -137,6 +137,10 @@ class Board(_Record):
     probability_of_improvement: dict
     runs: list
     protocol: dict
+    #: a profile with ``pareto = true``: every run's held-out score against its certified disk
+    #: margin and the multi-objective front (:func:`evaluation.pareto.pareto_view`)
+    pareto: dict | None = None
+    _optional = ("pareto",)
 
 
 def _versions() -> dict:
@@ -357,6 +361,12 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
         for a, rs in runs.items() for i, r in enumerate(rs) for j, n in enumerate(names)
     ]  # fmt: skip
     fixed_target = _fixed_target(profile, runs)
+    pareto = None
+    if profile.pareto:
+        from .pareto import load_or_search_front, pareto_view
+
+        front = load_or_search_front(runs_root, profile.train_env, profile.budget, profile.suite, progress=True)
+        pareto = pareto_view(front, runs, names, ref, lambda row: heldout_estimates(profile, row[None, :], reps=1)["iqm"]["value"])
     weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
     return Board(**{
         "fixed_target": fixed_target,
@@ -391,4 +401,5 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
                             "t = 0 there; heldout_normalised_unconstrained: every run as it scored",
                 "failure": FAILURE_NAME}} if constrained else {}),
         },
+        "pareto": pareto,
     })

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["certify_run", "certification_task", "constrained_cost", "FAILURE_NAME"]
+__all__ = ["certify_run", "certify_gains", "certification_task", "constrained_cost", "FAILURE_NAME"]
 
 #: the ``failure`` a run's mission scores carry on the constrained board when its gains fail
 FAILURE_NAME = "requirements not met"
@@ -94,18 +94,27 @@ def certify_run(result: dict, run_dir: str, train_env: dict | None = None) -> di
     ``{"pass", "constraint_violation", "shortfall", "worst_requirement", "margins", "saturation_share",
     "gain_sets", "requirements", "where"}``; ``margins`` are the worst over the payloads (and over a
     schedule's gain sets), each capped as in the environments' ``info``."""
-    from agents.certificate import certify_margins
-    from stewart_env.constraint import INFO_CAPS
-
     env = result.get("env_kwargs") if train_env is None else train_env
     task = certification_task(env or {})
     if task is None:
         return None
+    return _certificate(task, _delivered_gains(result, run_dir, task))
+
+
+def certify_gains(train_env: dict, kp: Any, kd: Any) -> dict | None:
+    """:func:`certify_run` of one fixed gain set ``kp``, ``kd`` on the training task ``train_env``."""
+    task = certification_task(train_env or {})
+    return None if task is None else _certificate(task, [(np.asarray(kp, float), np.asarray(kd, float))])
+
+
+def _certificate(task, gains: list[tuple[np.ndarray, np.ndarray]]) -> dict:
+    from agents.certificate import certify_margins
+    from stewart_env.constraint import INFO_CAPS
+
     model = task.machine_spec.model
     worst: dict[str, Any] | None = None
     m: dict[str, Any] = {"stable": True}
     sat = None
-    gains = _delivered_gains(result, run_dir, task)
     for kp, kd in gains:
         r = certify_margins(task, kp, kd, poses=[model.home])
         if worst is None or r["constraint_violation"] > worst["constraint_violation"]:

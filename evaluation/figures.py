@@ -8,7 +8,7 @@ import numpy as np
 
 from stewart_env.io import atomic_savefig, plot_text
 
-__all__ = ["leaderboard_figures", "circle_figures", "best_learner_gains"]
+__all__ = ["leaderboard_figures", "circle_figures", "best_learner_gains", "pareto_figure"]
 
 
 def _plt():
@@ -150,6 +150,8 @@ def leaderboard_figures(board: dict, out: str) -> None:
     fig.tight_layout()
     atomic_savefig(fig, os.path.join(out, "missions.png"), dpi=110)
     plt.close(fig)
+    if board.get("pareto"):
+        pareto_figure(board, os.path.join(out, "pareto.png"))
     # the paper's figures for the best entries
     from agents.fixed import paper_gains
     from stewart_env.machine import load_machine
@@ -185,3 +187,42 @@ def leaderboard_figures(board: dict, out: str) -> None:
     ts = mach.task.time_scale
     tr = simulate(m, kp, kd, missions.step(target), t_end=0.5 * ts, dt=1e-3 * ts, sample_dt=0.01 * ts)
     Image.fromarray(StewartRenderer(m, force_limit=None if mach.actuator is None else mach.actuator.force_limit).frame(tr.q[-1], tr.F[-1], f"{lab}: roll + heave step, t = {tr.t[-1]:.3g} s")).save(os.path.join(out, "platform.png"))
+
+
+def pareto_figure(board: dict, path: str) -> None:
+    """Held-out score against the certified disk margin: every run of every entry (learners in
+    their board colours, fixed entries as black stars; hollow where the run fails the
+    requirements), the multi-objective front as a line, and the disk-margin requirement."""
+    plt = _plt()
+    pv = board["pareto"]
+    fig, ax = plt.subplots(figsize=(8, 5.2))
+    kinds = {e["entry"]: e["kind"] for e in board["entries"]}
+    for e in board["entries"]:
+        pts = [p for p in pv["runs"] if p["entry"] == e["entry"]]
+        if not pts:
+            continue
+        fixed = kinds[e["entry"]] == "fixed"
+        col = "k" if fixed else _style(board, e["entry"])["color"]
+        x, y = np.array([p["disk_margin"] for p in pts]), np.array([p["heldout"] for p in pts])
+        ok = np.array([p["passes"] for p in pts])
+        mk = "*" if fixed else "o"
+        ax.scatter(x[ok], y[ok], s=60 if fixed else 22, marker=mk, color=col, label=plot_text(e["entry"]), zorder=3)
+        ax.scatter(x[~ok], y[~ok], s=60 if fixed else 22, marker=mk, facecolors="none", edgecolors=col, zorder=3,
+                   label=None if ok.any() else plot_text(e["entry"]))  # fmt: skip
+        if fixed:
+            for xi, yi in zip(x, y):
+                ax.annotate(plot_text(e["entry"]), (xi, yi), fontsize=7, xytext=(4, 3), textcoords="offset points")
+    fr = pv["front"]
+    if fr:
+        ax.plot([p["disk_margin"] for p in fr], [p["heldout"] for p in fr], "-", color="0.25", lw=1.2, marker="D", ms=4, zorder=4,
+                label=plot_text(f"NSGA-II front ({pv['search']['budget']} episodes)"))  # fmt: skip
+    lim = ((board.get("protocol") or {}).get("constraint") or {}).get("requirements", {}).get("disk_margin_min")
+    if lim is not None:
+        ax.axvline(lim, color="tab:red", ls="--", lw=1)
+        ax.text(lim, ax.get_ylim()[1], f" disk margin >= {lim:g}", color="tab:red", fontsize=7, va="top")
+    ax.set(xlabel="certified disk margin (alpha; larger is more robust)", ylabel="held-out score, every run as it scored (lower is better)",
+           title="Cost against robustness: every run and the multi-objective front", yscale="log")  # fmt: skip
+    ax.legend(fontsize=6, ncol=2, loc="best")
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)

@@ -66,6 +66,9 @@ class Profile:
     description: str = ""
     suite: str = "paper"
     machine: str | None = None
+    #: the cost-margin view (evaluation.pareto): every run against its certified disk margin and
+    #: an NSGA-II front at the profile's budget; needs a disk-margin requirement on the training task
+    pareto: bool = False
 
     def __post_init__(self) -> None:
         from agents.base import check_budget
@@ -106,6 +109,15 @@ class Profile:
             self.train_env = {**self.train_env, "machine": self.machine}
         self.budget = int(self.budget)
         self.seeds = [int(s) for s in self.seeds]
+        if not isinstance(self.pareto, bool):
+            raise ValueError(f"profile {self.name}: pareto must be true or false, got {self.pareto!r}")
+        if self.pareto:
+            from .certification import certification_task
+
+            task = certification_task(self.train_env)
+            if task is None or "disk_margin_min" not in task.requirements.limits:
+                raise ValueError(f"profile {self.name}: pareto = true needs a training task with a disk-margin requirement (disk_margin_min: "
+                                 "the realistic preset's defaults, or requirements=); this one has none")  # fmt: skip
 
     def budget_of(self, agent: str) -> int:
         """An entry's budget: the profile's, or its own ``budget`` in ``agent_config`` (for a tuner

@@ -65,6 +65,9 @@ def leaderboard_markdown(board: dict) -> str:
             missed = ", ".join(f"{_t(k)} {n}" for k, n in sorted(c["worst_requirement_counts"].items())) or "-"
             lines.append(f"| {_t(e['entry'])} | {100 * e['feasible_share']:.0f} % | {f(c['gain_margin_min_db'])} | {f(c['phase_margin_min_deg'], 1)} | "
                          f"{f(c['uniform_gain_margin_db'])} | {f(c['disk_margin'], 3)} | {f(c['saturation_share'], 3)} | {missed} |")  # fmt: skip
+    pv = board.get("pareto")
+    if pv:
+        lines += _pareto_lines(board, pv)
     noisy = [e for e in board["entries"] if e.get("training_distribution_cost")]
     if noisy:
         lines += ["", "## The training distribution: what the delivered gains cost", "",
@@ -146,6 +149,30 @@ def leaderboard_markdown(board: dict) -> str:
               "", "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val) + "."]
     lines += run_versions_lines(board.get("run_versions"))
     return "\n".join(lines) + "\n"
+
+
+def _pareto_lines(board: dict, pv: dict) -> list[str]:
+    """The cost-margin section: the front's points, and the best run of each entry beside them."""
+    s = pv["search"]
+    slope = pv.get("cost_per_0.1_disk_margin")
+    out = ["", "## Cost against robustness: the front", "",
+           f"Every run's held-out score (every run as it scored) against its certified disk margin is `figures/pareto.png` (and the site's chart). "
+           f"The front: {s['sampler'].rsplit('.', 1)[-1]} (population {s['population']}, seed {s['seed']}) minimising the training cost and "
+           f"maximising the disk margin over {pv['episodes']} episodes; {pv['front_size']} non-dominated trials, {len(pv['front'])} of them "
+           "scored on the held-out suite and certified as a run is. "
+           + ("" if slope is None else f"Along the front, each 0.1 of disk margin costs {slope:+.3f} in held-out score. ")
+           + "Under a noisy training task the front's training costs are single draws.", "",
+           "| disk margin | held-out score | training cost | passes the requirements |", "| --- | --- | --- | --- |"]  # fmt: skip
+    out += [f"| {p['disk_margin']:.3f} | {p['heldout']:.3f} | {p['training_cost']:.4f} | {'yes' if p['passes'] else 'no'} |" for p in pv["front"]]
+    best: dict[str, dict] = {}
+    for p in pv["runs"]:
+        if p["entry"] not in best or p["heldout"] < best[p["entry"]]["heldout"]:
+            best[p["entry"]] = p
+    out += ["", "Each entry's run with the best held-out score, for comparison:", "",
+            "| entry | seed | disk margin | held-out score | passes |", "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    out += [f"| {_t(a)} | {p['seed']} | {p['disk_margin']:.3f} | {p['heldout']:.3f} | {'yes' if p['passes'] else 'no'} |"
+            for a, p in sorted(best.items(), key=lambda kv: kv[1]["heldout"])]  # fmt: skip
+    return out
 
 
 def _requirements_text(limits: dict) -> str:

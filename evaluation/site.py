@@ -165,10 +165,19 @@ CIs: {html.escape(pr.get("ci", ""))}. Click a column to sort, a row for its runs
 <div class="chart tall" id="chart-heatmap"></div>
 <h2>Runs</h2>
 <div class="chart" id="chart-runs"></div>
-<h2>One run</h2>
+{_pareto_block(bd)}<h2>One run</h2>
 <p class="note">Entry <select id="drill-entry" aria-label="entry"></select> seed <select id="drill-seed" aria-label="seed"></select></p>
 <div id="drill-body"></div>
 """
+
+
+def _pareto_block(bd: dict) -> str:
+    """The cost-margin chart's place, on a board with a Pareto view."""
+    if not bd.get("pareto"):
+        return ""
+    return ("<h2>Cost against robustness</h2>\n<p class=\"note\">Every run's held-out score against its certified disk margin (hollow: fails the "
+            "requirements; stars: fixed entries), and the front of a two-objective NSGA-II search at the board's budget. Click a run for its "
+            "gains.</p>\n<div class=\"chart\" id=\"chart-pareto\"></div>\n")
 
 
 def _markdown(text: str) -> str:

@@ -5,7 +5,9 @@ function in ``_batch.py`` that calls into ``dynamics.py`` kept the old code afte
 ``dynamics.py`` and silently returned the old physics. Here every kernel module is compiled into
 ``<cache root>/<numba version>-<hash of all kernel files>/`` (the files found by
 :func:`kernel_files`: every module of the package that uses numba): an edit to any of them is a new
-directory, so nothing stale is ever loaded. The root is ``$STEWART_GYM_CACHE_DIR``, else
+directory, so nothing stale is ever loaded. Inside it a kernel is filed by its path within the
+package and stamped by its file's content (:class:`PackageCacheLocator`), not by the checkout's
+absolute path as numba files it, so a checkout and a wheel installed from it share one cache. The root is ``$STEWART_GYM_CACHE_DIR``, else
 ``$NUMBA_CACHE_DIR/stewart-gym``, else ``$XDG_CACHE_HOME/stewart-gym`` (``~/.cache``). Only the
 package's own kernels use it: numba's setting is restored once they are imported.
 """
@@ -17,6 +19,13 @@ import hashlib
 import os
 import re
 from pathlib import Path
+
+from numba.core import caching as numba_caching
+from numba.core import config as numba_config
+
+# numba renamed these (0.59: _UserProvidedCacheLocator, _CacheImpl)
+UserProvidedCacheLocator = getattr(numba_caching, "UserProvidedCacheLocator", None) or numba_caching._UserProvidedCacheLocator
+_CacheImpl = getattr(numba_caching, "CacheImpl", None) or numba_caching._CacheImpl
 
 _NUMBA_USE = re.compile(rb"^\s*(?:from\s+numba\b|import\s+numba\b)|@(?:numba\.)?(?:njit|jit|vectorize|guvectorize|cfunc)\b", re.M)
 
@@ -63,6 +72,37 @@ def block_width() -> int:
     return 2 * lanes
 
 
+def _package_dir() -> Path:
+    return Path(__file__).resolve().parent
+
+
+class PackageCacheLocator(UserProvidedCacheLocator):
+    """numba's locator for this package's kernels: filed under :func:`cache_dir` by the module's
+    path inside the package (``stewart_env/envs``), stamped by a hash of the file's content. numba's
+    own locator files a kernel under a hash of the directory's absolute path, so the same source
+    compiled again in every checkout and in every environment it was installed into (CI compiled
+    every kernel twice). The content stamp makes the index valid only for the source it was built
+    from, whatever the file's path or time stamp; :func:`cache_dir` already changes with any kernel
+    file's content, so a kernel never loads code compiled from other sources."""
+
+    def __init__(self, py_func, py_file):
+        super().__init__(py_func, py_file)
+        rel = Path(py_file).resolve().parent.relative_to(_package_dir())
+        self._cache_path = os.path.join(numba_config.CACHE_DIR, *("stewart_env",) + rel.parts)
+        self._stamp = hashlib.sha256(Path(py_file).read_bytes()).hexdigest()
+
+    def get_source_stamp(self):
+        return self._stamp
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            Path(py_file).resolve().parent.relative_to(_package_dir())
+        except (ValueError, OSError):
+            return None  # not one of this package's modules: numba's own locators
+        return super().from_function(py_func, py_file)
+
+
 def cache_dir() -> str:
     import numba
 
@@ -78,14 +118,13 @@ def cache_dir() -> str:
 @contextlib.contextmanager
 def kernel_cache():
     """Compile (and cache) the kernels decorated inside this block under :func:`cache_dir`."""
-    from numba.core import config
-
-    old = config.CACHE_DIR
-    config.CACHE_DIR = cache_dir()
+    old, old_locators = numba_config.CACHE_DIR, _CacheImpl._locator_classes
+    numba_config.CACHE_DIR = cache_dir()
+    _CacheImpl._locator_classes = [PackageCacheLocator, *old_locators]
     try:
         yield
     finally:
-        config.CACHE_DIR = old
+        numba_config.CACHE_DIR, _CacheImpl._locator_classes = old, old_locators
 
 
 def prefer_forksafe_threads() -> None:

@@ -114,9 +114,15 @@ class MarginConstraint:
         self._uniform = "uniform_gain_margin_min_db" in self.limits
         self._disk = "disk_margin_min" in self.limits
 
+    def measure(self, kp: Any, kd: Any, *, uniform: bool | None = None, disk: bool | None = None) -> list[dict]:
+        """:func:`stewart_env.margins.margins` at each pose x payload point (in the order of
+        ``poses`` then ``payloads``); ``uniform``, ``disk`` default to what the requirements name."""
+        u = self._uniform if uniform is None else bool(uniform)
+        d = self._disk if disk is None else bool(disk)
+        return [margins(pr, kp, kd, uniform=u, disk=d) for pr in self._plants]
+
     def evaluate(self, kp: Any, kd: Any) -> dict[str, Any]:
-        measured = [margins(pr, kp, kd, uniform=self._uniform, disk=self._disk) for pr in self._plants]
-        return constraint_result(self.limits, measured, self._points, with_pose=len(self.poses) > 1)
+        return constraint_result(self.limits, self.measure(kp, kd), self._points, with_pose=len(self.poses) > 1)
 
     def info(self, kp: Any, kd: Any) -> dict[str, Any]:
         """The environments' ``info`` entries (flat, every number finite; see :data:`INFO_KEYS`)."""

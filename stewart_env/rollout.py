@@ -221,7 +221,7 @@ class Rollout:
 
     def step_action(self, action: np.ndarray, k: int, out: np.ndarray | None = None) -> tuple[int, np.ndarray, np.ndarray]:
         """The gain-schedule step in one compiled call: map ``action`` (12 values, float32 or
-        float64; clipped to [-1, 1]) into the gains of ``gain_box``, run ``k`` steps (the rollout
+        float64, the kernel's arithmetic in float64; clipped to [-1, 1]) into the gains of ``gain_box``, run ``k`` steps (the rollout
         not done, ``k >= 1``, not recording) and, given ``out``, write :meth:`observation` into
         ``out[:13]``. Returns ``(flags, kp, kd)``: flags 0; 1 when the action was clipped; 2 when a
         component is not finite (then nothing was done)."""
@@ -231,6 +231,8 @@ class Rollout:
             raise RuntimeError("the rollout is finished (horizon reached or failed)")
         kp, kd = np.empty(6), np.empty(6)
         k_stop = min(self.k + int(k), self._plan.n_steps)
+        if action.dtype != np.float64:  # widened exactly, as the mapping did: one compiled variant
+            action = action.astype(np.float64)
         k_new, flags = K.step_rollout(self._rk, action, kp, kd, self.k, k_stop, self._started, _NO_OBS if out is None else out)
         if flags != 2:
             self.k = k_new

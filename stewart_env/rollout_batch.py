@@ -286,6 +286,8 @@ class RolloutBatch:
         if not (isinstance(out, np.ndarray) and out.ndim == 2 and out.shape[0] == N and out.shape[1] >= 13 and out.dtype.char in "fd"):
             raise ValueError(f"out must be a float array of shape ({N}, >= 13), got {getattr(out, 'shape', type(out))}")
         rows = self._rows(rows)
+        if actions.dtype != np.float64 or not actions.flags.c_contiguous:  # widened exactly, as the mapping did
+            actions = np.ascontiguousarray(actions, dtype=np.float64)  # one compiled variant of the kernels
         live, status = _block.step_batch(self._bk, rows, actions, int(k), out)
         if status == 1:
             raise ValueError(f"rows {rows[~self._loaded[rows]].tolist()} hold no rollout (load one first)")

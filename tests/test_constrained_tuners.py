@@ -129,8 +129,12 @@ def test_the_constraint_values_are_the_margins_of_the_gains():
         assert v == mc.evaluate(kp, kd)["constraint_violation"]
 
 
-def test_a_constrained_run_resumes_to_the_uninterrupted_numbers(tmp_path):
+def test_a_constrained_run_resumes_to_the_uninterrupted_numbers(tmp_path, monkeypatch):
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
     full = make_tuner("cmaes", {"constraint": True}).run(55, seed=2, env_kwargs=REAL)
+    assert list(cwd.iterdir()) == []  # pycma's augmented Lagrangian once logged into outcmaes/ here
     ck = str(tmp_path / "ck.pkl")
     make_tuner("cmaes", {"constraint": True}).run(55, seed=2, env_kwargs=REAL, checkpoint=ck, stop_after=2)
     res = make_tuner("cmaes", {"constraint": True}).run(55, seed=2, env_kwargs=REAL, checkpoint=ck, resume=True)
@@ -141,6 +145,66 @@ def test_the_constraint_option_is_refused_where_it_cannot_apply():
     with pytest.raises(ValueError, match="constraint=True needs margin requirements"):
         make_tuner("cmaes", {"constraint": True}).run(11, seed=0)  # the paper track has none
     with pytest.raises(ValueError, match="constraint=True is not supported"):
-        make_tuner("ppo", {"constraint": True})
+        make_tuner("ars", {"constraint": True})
+    with pytest.raises(ValueError, match="constraint_weight is the weight of the penalty of constraint=True"):
+        make_tuner("ppo", {"constraint_weight": 5.0})
+    for bad in (0.0, -1.0, float("nan"), True, "10"):
+        with pytest.raises(ValueError, match="constraint_weight must be a finite positive number"):
+            make_tuner("ppo", {"constraint": True, "constraint_weight": bad})
     with pytest.raises(ValueError, match="constraint must be True or False"):
         make_tuner("ga", {"constraint": "yes"})
+
+
+# ---------------------------------------------------------------- the RL learners: a reward penalty
+
+
+def test_the_penalty_wrapper_subtracts_the_weighted_violation_of_the_episodes_gains():
+    import gymnasium as gym
+
+    import stewart_env  # noqa: F401
+    from agents.fixed import paper_gains
+    from stewart_env.gains import gains_to_action
+    from stewart_env.wrappers import ConstraintPenalty
+
+    t = TaskConfig.build(**REAL)
+    con = t.margin_constraint()
+    kp, kd = paper_gains(t.machine_spec.gains)  # infeasible on the realistic track (PM about 6 deg)
+    a = gains_to_action(kp, kd, t.gain_box).astype(np.float64)
+    plain, wrapped = gym.make("StewartPD-v1", **REAL), ConstraintPenalty(gym.make("StewartPD-v1", **REAL), weight=7.0)
+    plain.reset(seed=3)
+    wrapped.reset(seed=3)
+    _, r0, _, _, i0 = plain.step(a)
+    _, r1, _, _, i1 = wrapped.step(a)
+    v = i0["constraint_violation"]
+    assert v > 0 and i1["constraint_violation"] == v and i1["cost"] == i0["cost"]
+    assert r1 == r0 - 7.0 * v and i1["constraint_penalty"] == 7.0 * v
+    # the gain schedule: the worst violation over (up to `checks` of) the distinct gain sets commanded
+    env = ConstraintPenalty(gym.make("StewartGainSchedule-v1", **REAL), weight=2.0, checks=3)
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    acts = [rng.uniform(-0.5, 0.5, 12) for _ in range(5)]
+    done, k, seen = False, 0, []
+    while not done:
+        _, r, term, trunc, info = env.step(acts[min(k // 20, 4)])
+        seen.append((np.asarray(info["kp"]), np.asarray(info["kd"])))
+        done, k = term or trunc, k + 1
+    distinct = list({np.concatenate(g).tobytes(): g for g in seen}.values())
+    assert len(distinct) >= 4  # (an episode that fails early commands fewer)
+    pick = np.unique(np.linspace(0, len(distinct) - 1, 3).round().astype(int))  # 3 of them, evenly spaced, the last included
+    want = max(con.evaluate(*distinct[i])["constraint_violation"] for i in pick)
+    assert info["constraint_violation"] == want and info["constraint_penalty"] == 2.0 * want
+    with pytest.raises(ValueError, match="has no margin requirement"):
+        ConstraintPenalty(gym.make("StewartPD-v1"))
+
+
+def test_ppo_under_the_constraint_learns_from_the_penalised_reward():
+    """PPO with constraint=True trains on the wrapped environments: the episodes it recorded
+    carry the penalty; the config records the option; the reported costs are the unpenalised ones."""
+    small = {"overrides": {"n_steps": 16, "batch_size": 16, "n_epochs": 2}}
+    r = make_tuner("ppo", {**small, "constraint": True, "constraint_weight": 3.0}).run(270, seed=0, env_kwargs=REAL)
+    assert r.config["constraint"] is True and r.config["constraint_weight"] == 3.0
+    plain = make_tuner("ppo", small).run(270, seed=0, env_kwargs=REAL)
+    assert "constraint" not in plain.config and "constraint_weight" not in plain.config
+    # the first update's episodes are the same draws and actions: the same unpenalised costs
+    assert r.history[0]["best_cost"] == plain.history[0]["best_cost"]
+    assert r.kp != plain.kp  # the penalty changed what was learnt

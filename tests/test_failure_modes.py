@@ -290,6 +290,14 @@ def test_compiled_kernels_follow_an_edit_in_another_kernel_file(tmp_path):
     cold, warm = run(), run()
     assert warm == cold and any(Path(cold["dir"]).rglob("*.nbi"))  # the second run loaded the cache
     assert cold["user_cache_dir"] in ("", None)  # numba's own setting is left as it was
+    # the same source at another path (a wheel installed from this checkout) loads the same cache:
+    # numba's own locator filed kernels by the directory's absolute path and compiled them again
+    files = sorted(p.name for p in Path(cold["dir"]).rglob("*") if p.is_file())
+    moved = tmp_path / "elsewhere"
+    shutil.copytree(pkg, moved)
+    env["PYTHONPATH"] = str(moved)
+    assert run() == cold and sorted(p.name for p in Path(cold["dir"]).rglob("*") if p.is_file()) == files
+    env["PYTHONPATH"] = str(pkg)
     dyn = pkg / "stewart_env" / "dynamics.py"
     src = dyn.read_text()
     assert "h[k] = -mp * g[k]" in src

@@ -299,3 +299,32 @@ def test_the_kernels_get_one_array_type_whatever_the_caller_gave(table1):
     ref = numba.typeof(build_setup(table1, missions.leg_step(table1, 0.1), opts).ref)
     for mis in (missions.step(table1.home + np.array([0.01, 0, 0.02, 0, 0, 0])), missions.hold(), missions.circle()):
         assert numba.typeof(build_setup(table1, mis, opts).ref) == ref, mis.name
+
+
+def test_actions_reach_the_schedule_kernels_as_float64_whatever_their_dtype():
+    """A float32 action (an SB3 policy's) is widened before the compiled call, exactly as the
+    mapping widened it inside: the same observations, rewards and gains as its float64 value, and
+    the schedule kernels and the SIMD block kernel see float64 actions only (a float32 action
+    once compiled a second copy of each, tens of seconds in every fresh process)."""
+    from stewart_env import StewartGainScheduleEnv, _block, _kernel
+    from stewart_env.envs import StewartGainScheduleVectorEnv
+
+    a32 = np.random.default_rng(0).uniform(-1, 1, (3, 12)).astype(np.float32)
+    out = {}
+    for dt in (np.float32, np.float64):
+        env = StewartGainScheduleEnv()
+        env.reset(seed=1)
+        out[dt] = [env.step(a.astype(dt))[:2] for a in a32]
+        venv = StewartGainScheduleVectorEnv(num_envs=8)
+        venv.reset(seed=1)
+        out[dt, "v"] = [venv.step(np.tile(a.astype(dt), (8, 1)))[:2] for a in a32]
+        venv.close()
+    for key in ((np.float32, np.float64), ((np.float32, "v"), (np.float64, "v"))):
+        for (o1, r1), (o2, r2) in zip(out[key[0]], out[key[1]]):
+            np.testing.assert_array_equal(o1, o2)
+            np.testing.assert_array_equal(r1, r2)
+    import numba
+
+    f64 = numba.typeof(np.zeros(12))
+    assert {sig[1] for sig in _kernel.step_rollout.signatures} == {f64}
+    assert {sig[2] for sig in _block.step_batch.signatures} == {numba.typeof(np.zeros((8, 12)))}

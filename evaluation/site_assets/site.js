@@ -176,6 +176,32 @@
     { yaxis: { type: "log" }, xaxis: { tickangle: 30 } }), cfg);
   document.getElementById("chart-runs").on("plotly_click", (ev) => { const p = ev.points[0]; drill(p.customdata[0], p.customdata[1]); });
 
+  // ------------------------------------------------------------------ cost against robustness (a board with a Pareto view)
+  const PV = B.pareto;
+  if (PV && document.getElementById("chart-pareto")) {
+    const traces = order.map((e) => {
+      const ps = PV.runs.filter((p) => p.entry === e.entry);
+      const fixed = e.kind === "fixed";
+      return { type: "scatter", mode: "markers", name: e.entry, x: ps.map((p) => p.disk_margin), y: ps.map((p) => p.heldout),
+               customdata: ps.map((p) => [p.entry, p.seed]),
+               marker: { color: ps.map((p) => (p.passes ? colour[e.entry] : "rgba(0,0,0,0)")), line: { color: colour[e.entry], width: 1.5 },
+                         size: fixed ? 13 : 8, symbol: fixed ? "star" : "circle" },
+               text: ps.map((p) => `${esc(p.entry)} seed ${p.seed}<br>disk margin ${fmt(p.disk_margin, 3)}<br>held-out ${fmt(p.heldout, 3)}<br>` +
+                                   (p.passes ? "meets the requirements" : "fails the requirements (hollow)")), hoverinfo: "text" };
+    });
+    traces.push({ type: "scatter", mode: "lines+markers", name: `NSGA-II front (${PV.search.budget} episodes)`,
+                  x: PV.front.map((p) => p.disk_margin), y: PV.front.map((p) => p.heldout), line: { color: "#333", width: 2 }, marker: { symbol: "diamond", size: 7 },
+                  text: PV.front.map((p) => `front: disk margin ${fmt(p.disk_margin, 3)}<br>held-out ${fmt(p.heldout, 3)}<br>training cost ${fmt(p.training_cost, 4)}` +
+                                            (p.passes ? "" : "<br>fails the requirements")), hoverinfo: "text" });
+    const lim = constrained ? B.protocol.constraint.requirements.disk_margin_min : undefined;
+    const extra = { yaxis: { type: "log" } };
+    if (lim !== undefined) extra.shapes = [{ type: "line", x0: lim, x1: lim, yref: "paper", y0: 0, y1: 1, line: { color: "#d62728", dash: "dash", width: 1 } }];
+    const slope = PV["cost_per_0.1_disk_margin"];
+    Plotly.newPlot("chart-pareto", traces, layout("Held-out score against the certified disk margin" + (slope === null || slope === undefined ? "" :
+      ` (front: ${slope >= 0 ? "+" : ""}${fmt(slope, 3)} per 0.1 of margin)`), "certified disk margin (alpha)", "held-out score (every run as it scored)", extra), cfg);
+    document.getElementById("chart-pareto").on("plotly_click", (ev) => { const p = ev.points[0]; if (p.customdata) drill(p.customdata[0], p.customdata[1]); });
+  }
+
   // ------------------------------------------------------------------ drill-down
   const sEntry = $("#drill-entry"), sSeed = $("#drill-seed");
   sEntry.innerHTML = order.map((e) => `<option>${esc(e.entry)}</option>`).join("");

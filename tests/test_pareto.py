@@ -1,0 +1,116 @@
+"""The cost-margin view (evaluation.pareto): the non-dominated filter, the NSGA-II front of a
+board, its points scored and certified as runs are, the figure, the report and the site's data."""
+
+import json
+
+import numpy as np
+import pytest
+
+from evaluation.pareto import FRONT_POINTS, non_dominated
+
+
+def _brute_force_front(c, m):
+    keep = []
+    for i in range(len(c)):
+        dominated = any((c[j] <= c[i] and m[j] >= m[i]) and (c[j] < c[i] or m[j] > m[i]) for j in range(len(c)))
+        if not dominated:
+            keep.append(i)
+    return keep
+
+
+def test_non_dominated_is_the_brute_force_front():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 60):
+        c, m = rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+        c[: n // 3] = np.round(c[: n // 3], 1)  # ties in cost
+        got = non_dominated(c, m)
+        assert sorted(got.tolist()) == _brute_force_front(c, m)
+        assert np.all(np.diff(c[got]) >= 0) and np.all(np.diff(m[got]) > 0)  # by cost; margin rising along it
+    # two identical points: one kept; a point better in both: alone
+    assert non_dominated([1.0, 1.0], [0.5, 0.5]).tolist() == [0]
+    assert non_dominated([2.0, 1.0, 3.0], [0.1, 0.9, 0.5]).tolist() == [1]
+
+
+@pytest.fixture(scope="module")
+def pareto_board(tmp_path_factory):
+    from evaluation.jobs import run_profile
+    from evaluation.profile import Profile
+
+    out = tmp_path_factory.mktemp("pareto")
+    prof = Profile(name="pareto", budget=60, seeds=[0, 1], agents=["random"], fixed=["paper", "model"], reference="model", suite="realistic",
+                   train_env={"preset": "realistic"}, workers=1, bootstrap_reps=50, agent_config={"random": {"batch": 20}}, pareto=True)  # fmt: skip
+    board = run_profile(prof, str(out), progress=False, figures=False)
+    return prof, board.to_dict(), out
+
+
+def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
+    from evaluation.board import heldout_estimates
+    from evaluation.certification import certify_gains
+
+    prof, board, out = pareto_board
+    pv = board["pareto"]
+    stored = json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())
+    assert stored["episodes"] == pv["episodes"] == 60 and pv["search"]["budget"] == 60
+    t = stored["trials"]
+    assert len(t["training_cost"]) == 60
+    # the front: the search's non-dominated trials (cost down, disk margin up); up to FRONT_POINTS of them scored
+    front = non_dominated(t["training_cost"], t["disk_margin"])
+    assert stored["front_size"] == len(front) and 1 <= len(pv["front"]) <= FRONT_POINTS
+    assert {p["trial"] for p in stored["points"]} <= set(front.tolist())
+    names = [m["name"] for m in board["missions"]]
+    ref = np.array([m["reference_cost"] for m in board["missions"]])
+    for p, q in zip(sorted(stored["points"], key=lambda p: p["certificate"]["margins"]["disk_margin"]), pv["front"]):
+        # the board's point: the stored certificate's disk margin and the board's aggregate of the stored scores
+        assert q["disk_margin"] == p["certificate"]["margins"]["disk_margin"] and q["kp"] == p["kp"]
+        row = np.array([p["scores"][n]["cost"] for n in names[1:]]) / ref[1:]
+        assert q["heldout"] == pytest.approx(heldout_estimates(prof, row[None, :], reps=1)["iqm"]["value"], rel=1e-12)
+    # one point certified again from its gains alone: the same certificate
+    p = stored["points"][0]
+    assert certify_gains({"preset": "realistic"}, p["kp"], p["kd"]) == p["certificate"]
+    # every run is a point: its certificate's disk margin; a run's held-out score from the board's own rows
+    assert len(pv["runs"]) == 2 + 2  # random x 2 seeds, paper, model
+    for r in pv["runs"]:
+        rows = [x for x in board["runs"] if x["entry"] == r["entry"] and x["seed"] == r["seed"]]
+        assert r["disk_margin"] == rows[0]["disk_margin"] and r["passes"] == rows[0]["passes"]
+        row = np.array([x["normalised_cost"] for x in rows if x["mission"] != names[0]])
+        assert r["heldout"] == pytest.approx(heldout_estimates(prof, row[None, :], reps=1)["iqm"]["value"], rel=1e-12)
+    model = next(r for r in pv["runs"] if r["entry"] == "model")
+    assert model["passes"] and model["disk_margin"] >= 0.3
+
+
+def test_a_rebuilt_board_reuses_the_front_and_a_new_budget_searches_again(pareto_board, monkeypatch):
+    from evaluation import pareto
+
+    prof, board, out = pareto_board
+    runs_root = str(out / "runs" / "pareto")
+    calls = []
+    real = pareto.search_front
+    monkeypatch.setattr(pareto, "search_front", lambda *a, **k: calls.append(a) or real(*a, **k))
+    again = pareto.load_or_search_front(runs_root, prof.train_env, prof.budget, prof.suite)
+    assert calls == [] and again["points"] == json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())["points"]
+    other = pareto.load_or_search_front(runs_root, prof.train_env, 50, prof.suite)
+    assert len(calls) == 1 and other["episodes"] == 50 and other["config"]["budget"] == 50
+
+
+def test_the_figure_report_and_site_show_the_front(pareto_board, tmp_path):
+    from evaluation.figures import pareto_figure
+    from evaluation.report import leaderboard_markdown
+    from evaluation.site import _pareto_block
+
+    _, board, _ = pareto_board
+    pareto_figure(board, str(tmp_path / "pareto.png"))
+    assert (tmp_path / "pareto.png").stat().st_size > 20_000
+    md = leaderboard_markdown(board)
+    assert "## Cost against robustness: the front" in md
+    for p in board["pareto"]["front"]:
+        assert f"| {p['disk_margin']:.3f} | {p['heldout']:.3f} |" in md
+    assert 'id="chart-pareto"' in _pareto_block(board) and _pareto_block({**board, "pareto": None}) == ""
+
+
+def test_a_profile_without_a_disk_requirement_refuses_the_view():
+    from evaluation.profile import Profile
+
+    with pytest.raises(ValueError, match="pareto = true needs a training task with a disk-margin requirement"):
+        Profile(name="x", budget=10, seeds=[0], agents=["random"], pareto=True)
+    with pytest.raises(ValueError, match="pareto must be true or false, got 'yes'"):
+        Profile(name="x", budget=10, seeds=[0], agents=["random"], train_env={"preset": "realistic"}, pareto="yes")
