@@ -365,7 +365,7 @@ def build_leaderboard(profile: Profile, runs_root: str) -> Board:
     if profile.pareto:
         from .pareto import load_or_search_front, pareto_view
 
-        front = load_or_search_front(runs_root, profile.train_env, profile.budget, profile.suite, progress=True)
+        front = load_or_search_front(runs_root, profile.train_env, profile.budget, profile.suite, progress=True, cmaes_config=profile.config_of("cmaes"))
         pareto = pareto_view(front, runs, names, ref, lambda row: heldout_estimates(profile, row[None, :], reps=1)["iqm"]["value"])
     weights = stats.group_weights([groups[n] for n in names[1:]], SUITE_AGGREGATE.get(profile.suite, "missions"))
     return Board(**{

@@ -192,11 +192,16 @@ def leaderboard_figures(board: dict, out: str) -> None:
 def pareto_figure(board: dict, path: str) -> None:
     """Held-out score against the certified disk margin: every run of every entry (learners in
     their board colours, fixed entries as black stars; hollow where the run fails the
-    requirements), the multi-objective front as a line, and the disk-margin requirement."""
+    requirements), the multi-objective front's two halves as lines, and the disk-margin
+    requirement. Runs above the plotted range (failures, unstable schedules) sit on its top edge
+    as triangles, counted in the title."""
     plt = _plt()
     pv = board["pareto"]
-    fig, ax = plt.subplots(figsize=(8, 5.2))
+    fig, ax = plt.subplots(figsize=(10, 5.6))
     kinds = {e["entry"]: e["kind"] for e in board["entries"]}
+    front_y = [p["heldout"] for p in pv["front"]] + [p["heldout"] for p in pv["runs"] if kinds.get(p["entry"]) == "fixed"]
+    top = 1.5 * max(front_y) if front_y else 10.0
+    above = 0
     for e in board["entries"]:
         pts = [p for p in pv["runs"] if p["entry"] == e["entry"]]
         if not pts:
@@ -204,25 +209,35 @@ def pareto_figure(board: dict, path: str) -> None:
         fixed = kinds[e["entry"]] == "fixed"
         col = "k" if fixed else _style(board, e["entry"])["color"]
         x, y = np.array([p["disk_margin"] for p in pts]), np.array([p["heldout"] for p in pts])
-        ok = np.array([p["passes"] for p in pts])
-        mk = "*" if fixed else "o"
-        ax.scatter(x[ok], y[ok], s=60 if fixed else 22, marker=mk, color=col, label=plot_text(e["entry"]), zorder=3)
-        ax.scatter(x[~ok], y[~ok], s=60 if fixed else 22, marker=mk, facecolors="none", edgecolors=col, zorder=3,
-                   label=None if ok.any() else plot_text(e["entry"]))  # fmt: skip
+        ok, hi = np.array([p["passes"] for p in pts]), y > top
+        above += int(hi.sum())
+        y = np.minimum(y, top)
+        size = 70 if fixed else 24
+        for sel, filled in ((ok, True), (~ok, False)):
+            for clip, mk in ((~hi, "*" if fixed else "o"), (hi, "^")):
+                m = sel & clip
+                if not m.any():
+                    continue
+                kw = dict(color=col) if filled else dict(facecolors="none", edgecolors=col)
+                ax.scatter(x[m], y[m], s=size, marker=mk, zorder=3, clip_on=False, **kw)
+        ax.scatter([], [], s=size, marker="*" if fixed else "o", color=col, label=plot_text(e["entry"]))  # one legend entry per entry
         if fixed:
             for xi, yi in zip(x, y):
                 ax.annotate(plot_text(e["entry"]), (xi, yi), fontsize=7, xytext=(4, 3), textcoords="offset points")
-    fr = pv["front"]
-    if fr:
-        ax.plot([p["disk_margin"] for p in fr], [p["heldout"] for p in fr], "-", color="0.25", lw=1.2, marker="D", ms=4, zorder=4,
-                label=plot_text(f"NSGA-II front ({pv['search']['budget']} episodes)"))  # fmt: skip
+    for method, style, label in (("nsga2", dict(color="0.25", marker="D"), f"NSGA-II front ({pv['search']['budget']} episodes)"),
+                                 ("epsilon", dict(color="tab:purple", marker="s"), f"CMA-ES s.t. disk margin >= eps ({pv['search'].get('epsilon_episodes')} episodes)")):
+        fr = sorted((p for p in pv["front"] if p.get("method", "nsga2") == method), key=lambda p: p["disk_margin"])
+        if fr:
+            ax.plot([p["disk_margin"] for p in fr], [p["heldout"] for p in fr], "-", lw=1.4, ms=5, zorder=4, label=plot_text(label), **style)
     lim = ((board.get("protocol") or {}).get("constraint") or {}).get("requirements", {}).get("disk_margin_min")
+    ax.set_ylim(top=top)
     if lim is not None:
         ax.axvline(lim, color="tab:red", ls="--", lw=1)
-        ax.text(lim, ax.get_ylim()[1], f" disk margin >= {lim:g}", color="tab:red", fontsize=7, va="top")
+        ax.text(lim, top, f" disk margin >= {lim:g}", color="tab:red", fontsize=7, va="top")
     ax.set(xlabel="certified disk margin (alpha; larger is more robust)", ylabel="held-out score, every run as it scored (lower is better)",
-           title="Cost against robustness: every run and the multi-objective front", yscale="log")  # fmt: skip
-    ax.legend(fontsize=6, ncol=2, loc="best")
+           title="Cost against robustness: every run (hollow: fails the requirements) and the front"
+           + (f"\n{above} runs score above {top:.3g}: triangles on the top edge" if above else ""), yscale="log")  # fmt: skip
+    ax.legend(fontsize=6, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=110)
     plt.close(fig)

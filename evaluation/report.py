@@ -158,12 +158,20 @@ def _pareto_lines(board: dict, pv: dict) -> list[str]:
     out = ["", "## Cost against robustness: the front", "",
            f"Every run's held-out score (every run as it scored) against its certified disk margin is `figures/pareto.png` (and the site's chart). "
            f"The front: {s['sampler'].rsplit('.', 1)[-1]} (population {s['population']}, seed {s['seed']}) minimising the training cost and "
-           f"maximising the disk margin over {pv['episodes']} episodes; {pv['front_size']} non-dominated trials, {len(pv['front'])} of them "
-           "scored on the held-out suite and certified as a run is. "
-           + ("" if slope is None else f"Along the front, each 0.1 of disk margin costs {slope:+.3f} in held-out score. ")
-           + "Under a noisy training task the front's training costs are single draws.", "",
-           "| disk margin | held-out score | training cost | passes the requirements |", "| --- | --- | --- | --- |"]  # fmt: skip
-    out += [f"| {p['disk_margin']:.3f} | {p['heldout']:.3f} | {p['training_cost']:.4f} | {'yes' if p['passes'] else 'no'} |" for p in pv["front"]]
+           f"maximising the disk margin over {pv['episodes']} episodes; {pv['front_size']} non-dominated trials, "
+           f"{sum(p.get('method', 'nsga2') == 'nsga2' for p in pv['front'])} of them scored on the held-out suite and certified as a run is; "
+           f"and CMA-ES subject to disk margin >= eps alone (the epsilon-constraint method) at eps = "
+           f"{', '.join(f'{e:g}' for e in s.get('epsilon_levels') or [])}, {s.get('epsilon_episodes')} episodes in all, each delivered gain set "
+           "scored the same way. "
+           + ("" if slope is None else f"Along the front's points that no other beats on both axes (marked), each 0.1 of disk margin costs "
+                                       f"{slope:+.3f} in held-out score. ")
+           + "Under a noisy training task NSGA-II's training costs are single draws.", "",
+           "| method | disk margin | held-out score | training cost | passes the requirements | non-dominated |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    def method(p: dict) -> str:
+        return "NSGA-II" if p.get("method", "nsga2") == "nsga2" else f"CMA-ES, eps {p.get('level'):g}"
+
+    out += [f"| {method(p)} | {p['disk_margin']:.3f} | {p['heldout']:.3f} | {p['training_cost']:.4f} | {'yes' if p['passes'] else 'no'} | "
+            f"{'yes' if p.get('non_dominated') else ''} |" for p in pv["front"]]  # fmt: skip
     best: dict[str, dict] = {}
     for p in pv["runs"]:
         if p["entry"] not in best or p["heldout"] < best[p["entry"]]["heldout"]:

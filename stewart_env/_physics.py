@@ -197,8 +197,10 @@ def pd_command(hold, F_hold, kp, kd, L_ref, dL_ref, F_ff, L, dL):
 @njit(**_INLINE)
 def actuator_force(u, F_state, flim, tau, saturate, lagged):
     """``(F, dF/dt)``: the force an actuator applies for command ``u``. ``saturate``: clipped at
-    ``+-flim`` (``inf``: no limit); ``lagged``: the force is the lag state ``F_state``,
-    ``tau dF/dt = clip(u) - F`` (its rate is 0.0 otherwise, and meaningless where ``tau`` is 0)."""
+    ``+-flim`` (``inf``: no limit); ``lagged``: the force is the lag state ``F_state``, clipped at
+    ``+-flim`` too (a guard: with ``tau >= dt`` and a command held over the step RK4 keeps the state
+    inside the limits), ``tau dF/dt = clip(u) - F`` (its rate is 0.0 otherwise, and meaningless
+    where ``tau`` is 0)."""
     uc = min(max(u, -flim), flim) if saturate else u
     F = uc
     rate = 0.0

@@ -217,3 +217,20 @@ def test_domain_randomisation_is_seeded_reported_and_observable():
     rv, rs = vec.step(a)[1], sync.step(a)[1]
     np.testing.assert_array_equal(rv, rs)
     assert len(set(rv.tolist())) == 4
+
+
+def test_actuator_force_clips_the_command_and_the_lag_state():
+    """The actuator law alone (the function both kernels inline): the command clipped when
+    saturating; with a lag the applied force is the lag state, clipped at the limit too, and its
+    rate drives the state toward the clipped command."""
+    from stewart_env._physics import actuator_force
+
+    flim, tau = 100.0, 0.01
+    assert actuator_force(250.0, 0.0, flim, 0.0, True, False) == (100.0, 0.0)
+    assert actuator_force(-250.0, 0.0, flim, 0.0, True, False) == (-100.0, 0.0)
+    assert actuator_force(250.0, 0.0, np.inf, 0.0, False, False) == (250.0, 0.0)
+    F, rate = actuator_force(250.0, 40.0, flim, tau, True, True)
+    assert F == 40.0 and rate == pytest.approx((100.0 - 40.0) / tau, rel=1e-15)
+    F, rate = actuator_force(-250.0, 180.0, flim, tau, True, True)  # a state beyond the limit is applied at the limit
+    assert F == 100.0 and rate == pytest.approx((-100.0 - 180.0) / tau, rel=1e-15)
+    assert actuator_force(0.0, -130.0, flim, tau, True, True)[0] == -100.0

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from evaluation.pareto import FRONT_POINTS, non_dominated
+from evaluation.pareto import non_dominated
 
 
 def _brute_force_front(c, m):
@@ -36,11 +36,17 @@ def pareto_board(tmp_path_factory):
     from evaluation.jobs import run_profile
     from evaluation.profile import Profile
 
+    from evaluation import pareto
+
     out = tmp_path_factory.mktemp("pareto")
+    mp = pytest.MonkeyPatch()  # a smaller front than the boards' (4 NSGA-II points, 2 levels): the same code, fewer points to score
+    mp.setattr(pareto, "FRONT_POINTS", 4)
+    mp.setattr(pareto, "EPSILON_LEVELS", (0.3, 0.6))
     prof = Profile(name="pareto", budget=60, seeds=[0, 1], agents=["random"], fixed=["paper", "model"], reference="model", suite="realistic",
                    train_env={"preset": "realistic"}, workers=1, bootstrap_reps=50, agent_config={"random": {"batch": 20}}, pareto=True)  # fmt: skip
     board = run_profile(prof, str(out), progress=False, figures=False)
-    return prof, board.to_dict(), out
+    yield prof, board.to_dict(), out
+    mp.undo()
 
 
 def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
@@ -55,11 +61,19 @@ def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
     assert len(t["training_cost"]) == 60
     # the front: the search's non-dominated trials (cost down, disk margin up); up to FRONT_POINTS of them scored
     front = non_dominated(t["training_cost"], t["disk_margin"])
-    assert stored["front_size"] == len(front) and 1 <= len(pv["front"]) <= FRONT_POINTS
-    assert {p["trial"] for p in stored["points"]} <= set(front.tolist())
+    nsga = [p for p in stored["points"] if p["method"] == "nsga2"]
+    assert stored["front_size"] == len(front) and 1 <= len(nsga) <= 4 == stored["config"]["points"]
+    assert {p["trial"] for p in nsga} <= set(front.tolist())
+    # the epsilon-constraint half: one CMA-ES run per level, the budget split between them
+    eps = [p for p in stored["points"] if p["method"] == "epsilon"]
+    assert [p["level"] for p in eps] == [0.3, 0.6] == stored["config"]["epsilon_levels"] and all(p["episodes"] <= 30 for p in eps)
+    assert pv["search"]["epsilon_episodes"] == sum(p["episodes"] for p in eps)
     names = [m["name"] for m in board["missions"]]
     ref = np.array([m["reference_cost"] for m in board["missions"]])
-    for p, q in zip(sorted(stored["points"], key=lambda p: p["certificate"]["margins"]["disk_margin"]), pv["front"]):
+    key = lambda p: (p["method"], p["certificate"]["margins"]["disk_margin"])  # noqa: E731
+    assert len(pv["front"]) == len(stored["points"])
+    for p, q in zip(sorted(stored["points"], key=key), pv["front"]):
+        assert q["method"] == p["method"]
         # the board's point: the stored certificate's disk margin and the board's aggregate of the stored scores
         assert q["disk_margin"] == p["certificate"]["margins"]["disk_margin"] and q["kp"] == p["kp"]
         row = np.array([p["scores"][n]["cost"] for n in names[1:]]) / ref[1:]
@@ -76,6 +90,14 @@ def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
         assert r["heldout"] == pytest.approx(heldout_estimates(prof, row[None, :], reps=1)["iqm"]["value"], rel=1e-12)
     model = next(r for r in pv["runs"] if r["entry"] == "model")
     assert model["passes"] and model["disk_margin"] >= 0.3
+    # the marked points are exactly the front's points no other front point beats on both axes
+    F = pv["front"]
+    marked = {i for i, p in enumerate(F) if p.get("non_dominated")}
+    assert marked == set(non_dominated([p["heldout"] for p in F], [p["disk_margin"] for p in F]).tolist())
+    ends = sorted((F[i] for i in marked), key=lambda p: p["disk_margin"])
+    if len(ends) > 1:
+        want = 0.1 * (ends[-1]["heldout"] - ends[0]["heldout"]) / (ends[-1]["disk_margin"] - ends[0]["disk_margin"])
+        assert pv["cost_per_0.1_disk_margin"] == pytest.approx(want, rel=1e-12)
 
 
 def test_a_rebuilt_board_reuses_the_front_and_a_new_budget_searches_again(pareto_board, monkeypatch):
@@ -86,10 +108,16 @@ def test_a_rebuilt_board_reuses_the_front_and_a_new_budget_searches_again(pareto
     calls = []
     real = pareto.search_front
     monkeypatch.setattr(pareto, "search_front", lambda *a, **k: calls.append(a) or real(*a, **k))
+    stored = json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())
+    monkeypatch.setattr(pareto, "FRONT_POINTS", 4)
+    monkeypatch.setattr(pareto, "EPSILON_LEVELS", (0.3, 0.6))
     again = pareto.load_or_search_front(runs_root, prof.train_env, prof.budget, prof.suite)
-    assert calls == [] and again["points"] == json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())["points"]
-    other = pareto.load_or_search_front(runs_root, prof.train_env, 50, prof.suite)
-    assert len(calls) == 1 and other["episodes"] == 50 and other["config"]["budget"] == 50
+    assert calls == [] and again["points"] == stored["points"]
+    # another budget, sampler seed or level set is another front: the stored one is not reused
+    assert pareto.front_config(prof.train_env, 50, prof.suite) != stored["config"] == pareto.front_config(prof.train_env, prof.budget, prof.suite)
+    assert pareto.front_config(prof.train_env, prof.budget, prof.suite, seed=1) != stored["config"]
+    monkeypatch.setattr(pareto, "EPSILON_LEVELS", (0.3,))
+    assert pareto.front_config(prof.train_env, prof.budget, prof.suite) != stored["config"]
 
 
 def test_the_figure_report_and_site_show_the_front(pareto_board, tmp_path):
@@ -103,7 +131,8 @@ def test_the_figure_report_and_site_show_the_front(pareto_board, tmp_path):
     md = leaderboard_markdown(board)
     assert "## Cost against robustness: the front" in md
     for p in board["pareto"]["front"]:
-        assert f"| {p['disk_margin']:.3f} | {p['heldout']:.3f} |" in md
+        assert f"| {p['disk_margin']:.3f} | {p['heldout']:.3f} | {p['training_cost']:.4f} |" in md
+    assert "| CMA-ES, eps 0.6 |" in md
     assert 'id="chart-pareto"' in _pareto_block(board) and _pareto_block({**board, "pareto": None}) == ""
 
 

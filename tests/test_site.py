@@ -149,10 +149,21 @@ def test_sorting_charts_drill_down_and_switching_tracks(site, browser, tmp_path_
     d.find_element("css selector", 'th[data-key="entry"]').click()
     assert [r["entry"]["text"] for r in _rows(d)] == sorted(ranked)
     # every chart has drawn data
-    for cid in ("chart-curves", "chart-anytime", "chart-ert", "chart-ecdf", "chart-heatmap", "chart-runs"):
+    assert board.get("pareto"), "the realistic board has the cost-margin view (pareto = true)"
+    for cid in ("chart-curves", "chart-anytime", "chart-ert", "chart-ecdf", "chart-heatmap", "chart-runs", "chart-pareto"):
         n = d.execute_script(f"const g = document.getElementById('{cid}'); return g.data ? g.data.filter(t => (t.y || t.z || []).length).length : 0")
         assert n > 0, cid
         assert d.execute_script(f"return document.querySelectorAll('#{cid} .main-svg').length") >= 1, cid
+    # the cost-margin chart: one trace per entry with runs, and the front's two halves, the board's numbers
+    traces = d.execute_script("return document.getElementById('chart-pareto').data.map(t => [t.name, t.x, t.y])")
+    pv = board["pareto"]
+    fronts = {name: (x, y) for name, x, y in traces if "eps" in name or "NSGA-II" in name}
+    assert len(fronts) == 2
+    eps = sorted((p for p in pv["front"] if p["method"] == "epsilon"), key=lambda p: p["disk_margin"])
+    x, y = next(v for k, v in fronts.items() if "eps" in k)
+    assert x == [p["disk_margin"] for p in eps] and y == [p["heldout"] for p in eps]
+    runs = {name: (x, y) for name, x, y in traces if name in {e["entry"] for e in board["entries"]}}
+    assert sum(len(x) for x, _ in runs.values()) == len(pv["runs"])
     # choosing entries changes what the curves show
     before = d.execute_script("return document.getElementById('chart-curves').data.length")
     d.find_element("css selector", f'#entries input[value="{ranked[-1]}"]').click()

@@ -189,10 +189,15 @@
                text: ps.map((p) => `${esc(p.entry)} seed ${p.seed}<br>disk margin ${fmt(p.disk_margin, 3)}<br>held-out ${fmt(p.heldout, 3)}<br>` +
                                    (p.passes ? "meets the requirements" : "fails the requirements (hollow)")), hoverinfo: "text" };
     });
-    traces.push({ type: "scatter", mode: "lines+markers", name: `NSGA-II front (${PV.search.budget} episodes)`,
-                  x: PV.front.map((p) => p.disk_margin), y: PV.front.map((p) => p.heldout), line: { color: "#333", width: 2 }, marker: { symbol: "diamond", size: 7 },
-                  text: PV.front.map((p) => `front: disk margin ${fmt(p.disk_margin, 3)}<br>held-out ${fmt(p.heldout, 3)}<br>training cost ${fmt(p.training_cost, 4)}` +
-                                            (p.passes ? "" : "<br>fails the requirements")), hoverinfo: "text" });
+    [["nsga2", `NSGA-II front (${PV.search.budget} episodes)`, "#333", "diamond"],
+     ["epsilon", `CMA-ES s.t. disk margin >= eps (${PV.search.epsilon_episodes} episodes)`, "#7b4173", "square"]].forEach(([m, name, c, sym]) => {
+      const fr = PV.front.filter((p) => (p.method || "nsga2") === m).sort((a, b) => a.disk_margin - b.disk_margin);
+      if (!fr.length) return;
+      traces.push({ type: "scatter", mode: "lines+markers", name: name, x: fr.map((p) => p.disk_margin), y: fr.map((p) => p.heldout),
+                    line: { color: c, width: 2 }, marker: { symbol: sym, size: 7, color: c },
+                    text: fr.map((p) => `${m === "epsilon" ? "CMA-ES, eps " + p.level : "NSGA-II"}: disk margin ${fmt(p.disk_margin, 3)}<br>held-out ${fmt(p.heldout, 3)}` +
+                                        `<br>training cost ${fmt(p.training_cost, 4)}` + (p.passes ? "" : "<br>fails the requirements")), hoverinfo: "text" });
+    });
     const lim = constrained ? B.protocol.constraint.requirements.disk_margin_min : undefined;
     const extra = { yaxis: { type: "log" } };
     if (lim !== undefined) extra.shapes = [{ type: "line", x0: lim, x1: lim, yref: "paper", y0: 0, y1: 1, line: { color: "#d62728", dash: "dash", width: 1 } }];
