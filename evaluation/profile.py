@@ -66,8 +66,9 @@ class Profile:
     description: str = ""
     suite: str = "paper"
     machine: str | None = None
-    #: the cost-margin view (evaluation.pareto): every run against its certified disk margin and
-    #: an NSGA-II front at the profile's budget; needs a disk-margin requirement on the training task
+    #: the cost-margin view (evaluation.pareto): every run against its certified disk margin and a
+    #: front at the profile's budget (NSGA-II, and CMA-ES under disk-margin levels); needs a
+    #: disk-margin requirement on the training task
     pareto: bool = False
 
     def __post_init__(self) -> None:
