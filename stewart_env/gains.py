@@ -169,6 +169,8 @@ def _gains_of_valid_action(a: np.ndarray, box: GainBox | None = None) -> tuple[n
     b = TABLE1_BOX if box is None else box
     c0, span = b._log_terms()
     if a.shape == (12,):
+        if a.dtype != np.float64:  # widened exactly, as _map_action does: one compiled variant
+            a = a.astype(np.float64)
         kp, kd = np.empty(6), np.empty(6)
         _map_action(a, c0, span, kp, kd)
         return kp, kd

@@ -70,7 +70,7 @@ def _batch_arg(name: str, value: Any, like_shape: tuple[int, ...] | None = None)
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"{name} must be finite; {name}[{', '.join(map(str, bad))}] = {arr[tuple(bad)]}")
     shape = arr.shape[:-1]
-    return np.ascontiguousarray(arr.reshape(-1, 6)), shape
+    return _kernel_array(arr.reshape(-1, 6)), shape  # a private writable copy: a frozen pose (the model's home) once compiled every batch kernel twice
 
 
 def _check_ok(ok: np.ndarray, shape: tuple[int, ...], what: str, matrix: str) -> None:

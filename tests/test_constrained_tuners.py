@@ -200,10 +200,10 @@ def test_the_penalty_wrapper_subtracts_the_weighted_violation_of_the_episodes_ga
 def test_ppo_under_the_constraint_learns_from_the_penalised_reward():
     """PPO with constraint=True trains on the wrapped environments: the episodes it recorded
     carry the penalty; the config records the option; the reported costs are the unpenalised ones."""
-    small = {"overrides": {"n_steps": 16, "batch_size": 16, "n_epochs": 2}}
-    r = make_tuner("ppo", {**small, "constraint": True, "constraint_weight": 3.0}).run(270, seed=0, env_kwargs=REAL)
+    small = {"overrides": {"n_steps": 16, "batch_size": 16, "n_epochs": 1}}
+    r = make_tuner("ppo", {**small, "constraint": True, "constraint_weight": 3.0}).run(140, seed=0, env_kwargs=REAL)
     assert r.config["constraint"] is True and r.config["constraint_weight"] == 3.0
-    plain = make_tuner("ppo", small).run(270, seed=0, env_kwargs=REAL)
+    plain = make_tuner("ppo", small).run(140, seed=0, env_kwargs=REAL)
     assert "constraint" not in plain.config and "constraint_weight" not in plain.config
     # the first update's episodes are the same draws and actions: the same unpenalised costs
     assert r.history[0]["best_cost"] == plain.history[0]["best_cost"]

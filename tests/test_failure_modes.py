@@ -267,16 +267,18 @@ def test_missions_name_a_value_that_is_not_a_number():
 
 
 def test_compiled_kernels_follow_an_edit_in_another_kernel_file(tmp_path):
-    """With a warm cache, raising the platform weight by 0.1 % in dynamics.py changes what the
-    compiled mass-matrix kernel of _batch.py returns (numba's per-file cache kept the old code)."""
+    """With a warm cache, scaling the leg lengths by 1.001 in kinematics.py changes what the
+    compiled inverse-kinematics kernel of _batch.py returns (numba's per-file cache kept the old
+    code of the file a kernel calls into)."""
     pkg = tmp_path / "pkg"
     shutil.copytree(ROOT / "stewart_env", pkg / "stewart_env", ignore=shutil.ignore_patterns("__pycache__"))
     probe = textwrap.dedent(
         """
-        import json, numba, stewart_env
-        m = stewart_env.StewartModel.table1()
-        M, h = m.mass_matrix(m.home)
-        print(json.dumps({"h_z": float(h[2]), "dir": stewart_env._jit.cache_dir(), "user_cache_dir": numba.config.CACHE_DIR}))
+        import json, numba, numpy as np, stewart_env
+        from stewart_env import _batch
+        B = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0.0, 5.0, 6)])
+        L = _batch.ik_batch(np.array([[0.0, 0.0, 1.0, 0.01, 0.02, 0.0]]), B, 0.5 * B)
+        print(json.dumps({"L0": float(L[0, 0]), "dir": stewart_env._jit.cache_dir(), "user_cache_dir": numba.config.CACHE_DIR}))
         """
     )
     env = dict(os.environ, PYTHONPATH=str(pkg), STEWART_GYM_CACHE_DIR=str(tmp_path / "cache"))
@@ -298,13 +300,14 @@ def test_compiled_kernels_follow_an_edit_in_another_kernel_file(tmp_path):
     env["PYTHONPATH"] = str(moved)
     assert run() == cold and sorted(p.name for p in Path(cold["dir"]).rglob("*") if p.is_file()) == files
     env["PYTHONPATH"] = str(pkg)
-    dyn = pkg / "stewart_env" / "dynamics.py"
-    src = dyn.read_text()
-    assert "h[k] = -mp * g[k]" in src
-    dyn.write_text(src.replace("h[k] = -mp * g[k]", "h[k] = -1.001 * mp * g[k]"))
+    kin = pkg / "stewart_env" / "kinematics.py"
+    src = kin.read_text()
+    line = "out[i] = np.sqrt(l[i, 0] ** 2 + l[i, 1] ** 2 + l[i, 2] ** 2)"
+    assert src.count(line) == 1
+    kin.write_text(src.replace(line, "out[i] = 1.001 * np.sqrt(l[i, 0] ** 2 + l[i, 1] ** 2 + l[i, 2] ** 2)"))
     edited = run()
     assert edited["dir"] != cold["dir"]
-    assert edited["h_z"] == pytest.approx(cold["h_z"] * 1.001, rel=1e-3) and edited["h_z"] != cold["h_z"]
+    assert edited["L0"] == pytest.approx(cold["L0"] * 1.001, rel=1e-12)
 
 
 def test_installed_package_data_is_found():

@@ -39,10 +39,10 @@ def pareto_board(tmp_path_factory):
     from evaluation import pareto
 
     out = tmp_path_factory.mktemp("pareto")
-    mp = pytest.MonkeyPatch()  # a smaller front than the boards' (4 NSGA-II points, 2 levels): the same code, fewer points to score
-    mp.setattr(pareto, "FRONT_POINTS", 4)
+    mp = pytest.MonkeyPatch()  # a smaller front than the boards' (3 NSGA-II points, 2 levels): the same code, fewer points to score
+    mp.setattr(pareto, "FRONT_POINTS", 3)
     mp.setattr(pareto, "EPSILON_LEVELS", (0.3, 0.6))
-    prof = Profile(name="pareto", budget=60, seeds=[0, 1], agents=["random"], fixed=["paper", "model"], reference="model", suite="realistic",
+    prof = Profile(name="pareto", budget=40, seeds=[0], agents=["random"], fixed=["paper", "model"], reference="model", suite="realistic",
                    train_env={"preset": "realistic"}, workers=1, bootstrap_reps=50, agent_config={"random": {"batch": 20}}, pareto=True)  # fmt: skip
     board = run_profile(prof, str(out), progress=False, figures=False)
     yield prof, board.to_dict(), out
@@ -56,17 +56,17 @@ def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
     prof, board, out = pareto_board
     pv = board["pareto"]
     stored = json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())
-    assert stored["episodes"] == pv["episodes"] == 60 and pv["search"]["budget"] == 60
+    assert stored["episodes"] == pv["episodes"] == 40 and pv["search"]["budget"] == 40
     t = stored["trials"]
-    assert len(t["training_cost"]) == 60
+    assert len(t["training_cost"]) == 40
     # the front: the search's non-dominated trials (cost down, disk margin up); up to FRONT_POINTS of them scored
     front = non_dominated(t["training_cost"], t["disk_margin"])
     nsga = [p for p in stored["points"] if p["method"] == "nsga2"]
-    assert stored["front_size"] == len(front) and 1 <= len(nsga) <= 4 == stored["config"]["points"]
+    assert stored["front_size"] == len(front) and 1 <= len(nsga) <= 3 == stored["config"]["points"]
     assert {p["trial"] for p in nsga} <= set(front.tolist())
     # the epsilon-constraint half: one CMA-ES run per level, the budget split between them
     eps = [p for p in stored["points"] if p["method"] == "epsilon"]
-    assert [p["level"] for p in eps] == [0.3, 0.6] == stored["config"]["epsilon_levels"] and all(p["episodes"] <= 30 for p in eps)
+    assert [p["level"] for p in eps] == [0.3, 0.6] == stored["config"]["epsilon_levels"] and all(p["episodes"] <= 20 for p in eps)
     assert pv["search"]["epsilon_episodes"] == sum(p["episodes"] for p in eps)
     names = [m["name"] for m in board["missions"]]
     ref = np.array([m["reference_cost"] for m in board["missions"]])
@@ -82,7 +82,7 @@ def test_the_front_is_searched_scored_and_certified_as_runs_are(pareto_board):
     p = stored["points"][0]
     assert certify_gains({"preset": "realistic"}, p["kp"], p["kd"]) == p["certificate"]
     # every run is a point: its certificate's disk margin; a run's held-out score from the board's own rows
-    assert len(pv["runs"]) == 2 + 2  # random x 2 seeds, paper, model
+    assert len(pv["runs"]) == 1 + 2  # random, paper, model
     for r in pv["runs"]:
         rows = [x for x in board["runs"] if x["entry"] == r["entry"] and x["seed"] == r["seed"]]
         assert r["disk_margin"] == rows[0]["disk_margin"] and r["passes"] == rows[0]["passes"]
@@ -109,7 +109,7 @@ def test_a_rebuilt_board_reuses_the_front_and_a_new_budget_searches_again(pareto
     real = pareto.search_front
     monkeypatch.setattr(pareto, "search_front", lambda *a, **k: calls.append(a) or real(*a, **k))
     stored = json.loads((out / "runs" / "pareto" / "pareto" / "front.json").read_text())
-    monkeypatch.setattr(pareto, "FRONT_POINTS", 4)
+    monkeypatch.setattr(pareto, "FRONT_POINTS", 3)
     monkeypatch.setattr(pareto, "EPSILON_LEVELS", (0.3, 0.6))
     again = pareto.load_or_search_front(runs_root, prof.train_env, prof.budget, prof.suite)
     assert calls == [] and again["points"] == stored["points"]

@@ -295,6 +295,11 @@ def test_the_kernels_get_one_array_type_whatever_the_caller_gave(table1):
         assert numba.typeof(check_gains("kp", g)) == numba.typeof(check_gains("kp", kp))
         assert numba.typeof(check_batch_gains("kp", np.broadcast_to(np.asarray(g, float), (3, 6)))) == numba.typeof(check_batch_gains("kp", np.tile(kp, (3, 1))))
     np.testing.assert_array_equal(check_gains("kp", strided), kp)  # the values are kept
+    from stewart_env.model_util import _batch_arg
+
+    # a frozen pose (the model's home is read-only) reaches the batch kernels as a writable copy
+    assert not table1.home.flags.writeable
+    assert numba.typeof(_batch_arg("q", table1.home)[0]) == numba.typeof(_batch_arg("q", np.array(table1.home))[0])
     opts = SimOptions(t_end=0.05)
     ref = numba.typeof(build_setup(table1, missions.leg_step(table1, 0.1), opts).ref)
     for mis in (missions.step(table1.home + np.array([0.01, 0, 0.02, 0, 0, 0])), missions.hold(), missions.circle()):
@@ -327,4 +332,7 @@ def test_actions_reach_the_schedule_kernels_as_float64_whatever_their_dtype():
 
     f64 = numba.typeof(np.zeros(12))
     assert {sig[1] for sig in _kernel.step_rollout.signatures} == {f64}
+    from stewart_env import gains
+
+    assert {sig[0] for sig in gains._map_action.signatures} == {f64}
     assert {sig[2] for sig in _block.step_batch.signatures} == {numba.typeof(np.zeros((8, 12)))}
