@@ -290,7 +290,7 @@ def test_rollout_batch_step_actions_in_blocks_equals_each_rollouts_step_action(t
         kp, kd = batch.gains
         assert live.tolist() == list(range(1, N))
         kp0, kd0 = np.empty(6), np.empty(6)
-        assert flags[0] == _map_action(a[0], c0, span, kp0, kd0)  # done: mapped, not run
+        assert flags[0] == _map_action(a[0].astype(np.float64), c0, span, kp0, kd0)  # done: mapped, not run (the kernels take the action widened)
         np.testing.assert_array_equal(kp[0], kp0)
         np.testing.assert_array_equal(kd[0], kd0)
         for i in live.tolist():
